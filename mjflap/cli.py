@@ -9,21 +9,21 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import MjflapError
+from mjflap.errors import MjflapError
 
 #: sea-level air density [kg/m^3] (ISA), used for the hawkmoth
 AIR_DENSITY = 1.225
 
 
 def _cases(specs: Sequence[str], skip_cycles: int):
-    from .cases import load_case
-    from .fitting import prepare
+    from mjflap.cases.case import load_case
+    from mjflap.cases.fitting import prepare
 
     return [prepare(load_case(s), skip_cycles=skip_cycles) for s in specs]
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from . import validation
+    from mjflap.cases import validation
 
     fit = _cases(args.fit, args.skip_cycles)
     if args.subsample:
@@ -63,15 +63,15 @@ def _print_validation(out: dict) -> None:
 
 
 def _hawkmoth_coefficients(spec: str):
-    from . import coefficients
-    from .wing import hawkmoth_planform
+    from mjflap.core import coefficients
+    from mjflap.core.wing import hawkmoth_planform
 
     return coefficients.load(spec, planform=hawkmoth_planform(), density=AIR_DENSITY)
 
 
 def cmd_forces(args: argparse.Namespace) -> int:
-    from . import aero
-    from .kinematics import preset
+    from mjflap.core import aero
+    from mjflap.core.kinematics import preset
 
     kin = preset(args.kinematics)
     cs = _hawkmoth_coefficients(args.coeffs)
@@ -109,7 +109,7 @@ def plot_forces(t: np.ndarray, res, path: str, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .aero import GROUP_NAMES
+    from mjflap.core.aero import GROUP_NAMES
 
     labels = {"tc": "translational circulation", "td": "translational drag",
               "rc": "rotational circulation", "am": "added mass", "rd": "rotational drag"}
@@ -133,7 +133,7 @@ def plot_forces(t: np.ndarray, res, path: str, title: str) -> None:
 # --- trim/stability/optimize ---
 def _trim_values(pairs: Sequence[str] | None) -> dict[str, float]:
     """``NAME=VALUE`` pairs of ``--set`` (SI units: rad, Hz)."""
-    from .errors import InputError
+    from mjflap.errors import InputError
 
     out = {}
     for pair in pairs or ():
@@ -151,12 +151,13 @@ def _trim_model(args: argparse.Namespace):
     """(MuJoCo model or None, BodyGeometry, coefficients) of ``--model``/``--aero``:
     the packaged hawkmoth's morphology without ``--model`` (or when it names the
     packaged file), else masses, inertias, pivots and stroke plane read off the
-    model file (:func:`mjflap.trim.geometry_from_model`)."""
+    model file (:func:`mjflap.flight.trim.geometry_from_model`)."""
     from pathlib import Path
 
-    from . import coefficients, trim
-    from .model import DEFAULT_MODEL_PATH, air_properties, hawkmoth_morphology, load_model
-    from .wing import hawkmoth_planform
+    from mjflap.core import coefficients
+    from mjflap.flight import trim
+    from mjflap.sim.model import DEFAULT_MODEL_PATH, air_properties, hawkmoth_morphology, load_model
+    from mjflap.core.wing import hawkmoth_planform
 
     if not getattr(args, "model", None):
         return None, trim.body_geometry(hawkmoth_morphology()), _hawkmoth_coefficients(args.aero)
@@ -171,7 +172,7 @@ def _trim_model(args: argparse.Namespace):
 
 
 def _run_trim(args: argparse.Namespace, geometry=None, cs=None):
-    from . import trim
+    from mjflap.flight import trim
 
     if geometry is None:
         _, geometry, cs = _trim_model(args)
@@ -198,8 +199,8 @@ def cmd_trim(args: argparse.Namespace) -> int:
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
-    from . import stability
-    from .errors import InputError
+    from mjflap.flight import stability
+    from mjflap.errors import InputError
 
     model, geometry, cs = _trim_model(args)
     if args.no_floquet and args.log:
@@ -207,13 +208,13 @@ def cmd_stability(args: argparse.Namespace) -> int:
                          "--no-floquet (the verification flight of the periodic orbit is logged)")
     if not args.no_floquet:
         if model is None:
-            from .model import load_model
+            from mjflap.sim.model import load_model
 
             model = load_model()
         stability.require_free_model(model)  # before anything runs
     tr = _run_trim(args, geometry, cs)
     res = stability.averaged_stability(cs, trim_result=tr)
-    if not args.no_floquet:  # periodic trim + Floquet analysis in MuJoCo (mjflap.periodic)
+    if not args.no_floquet:  # periodic trim + Floquet analysis in MuJoCo (mjflap.flight.periodic)
         res = stability.with_floquet(res, cs, model)
         # verification flight from the orbit, logged with --log (flight log block)
         res = stability.verification_flight(res, args.wingbeats,
@@ -247,7 +248,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
-    from . import optimize
+    from mjflap.flight import optimize
 
     cs = _hawkmoth_coefficients(args.aero)
     res = optimize.optimize(cs, seed=args.seed, maxiter=args.maxiter, popsize=args.popsize,
@@ -336,8 +337,8 @@ def flight_log(args: argparse.Namespace, sim):
 
     if not getattr(args, "log", None):
         return contextlib.nullcontext(None)
-    from .errors import InputError
-    from .flightlog import FlightLog
+    from mjflap.errors import InputError
+    from mjflap.logs.flightlog import FlightLog
 
     if args.log_every < 1:
         raise InputError(f"--log-every must be >= 1, got {args.log_every!r}")
@@ -365,7 +366,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if (args.video or args.frames) and "MUJOCO_GL" not in os.environ \
             and "mujoco" not in sys.modules and not os.environ.get("DISPLAY"):
         os.environ["MUJOCO_GL"] = "egl"  # headless rendering (must precede import mujoco)
-    from . import replay
+    from mjflap.logs import replay
 
     rec = replay.read_log(args.file)
     out = replay.summary(rec)
@@ -426,13 +427,13 @@ def cmd_fly(args: argparse.Namespace) -> int:
     """Free (or held) flight in MuJoCo with injected quasi-steady loads."""
     import time
 
-    from .sim import load_simulation
+    from mjflap.sim.simulation import load_simulation
 
     orbit = None
-    if args.from_trim:  # release from the periodic hover orbit (mjflap.periodic)
+    if args.from_trim:  # release from the periodic hover orbit (mjflap.flight.periodic)
         orbit, sim, delta = _trimmed_simulation(args)
     elif args.perturb or args.perturb_plot:
-        from .errors import InputError
+        from mjflap.errors import InputError
 
         raise InputError("--perturb and --perturb-plot need --from-trim")
     else:
@@ -493,15 +494,15 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 def _trimmed_simulation(args: argparse.Namespace):
     """(orbit, simulation on the orbit plus --perturb, perturbation vector)."""
-    from . import periodic
-    from .errors import InputError
-    from .model import load_model
+    from mjflap.flight import periodic
+    from mjflap.errors import InputError
+    from mjflap.sim.model import load_model
 
     if args.fixed_body:
         raise InputError("--from-trim flies the free body; drop --fixed-body")
     if any(args.wind):
         raise InputError("--from-trim: the periodic trim is for still air; drop --wind")
-    from . import trim
+    from mjflap.flight import trim
 
     delta = periodic.parse_perturbation(args.perturb or "")
     model, geometry, cs = _trim_model(args)  # the averaged trim of the model's morphology
@@ -515,7 +516,7 @@ def _trimmed_simulation(args: argparse.Namespace):
 
 
 def _report_from_trim(args, out: dict, orbit, sim, traj, delta) -> None:
-    from . import periodic
+    from mjflap.flight import periodic
 
     flight = periodic.flight_from_trajectory(orbit, sim, traj, delta)
     out["from_trim"] = {"periodic_trim": orbit.to_dict(), **flight.to_dict()}

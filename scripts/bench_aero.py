@@ -21,9 +21,13 @@ import time
 
 import numpy as np
 
-from mjflap import aero, coefficients, fitting, kinematics, validation
-from mjflap.cases import synthetic_case
-from mjflap.wing import hawkmoth_planform
+from mjflap.core import aero
+from mjflap.core import coefficients
+from mjflap.cases import fitting
+from mjflap.core import kinematics
+from mjflap.cases import validation
+from mjflap.cases.case import synthetic_case
+from mjflap.core.wing import hawkmoth_planform
 
 
 def best_of(fn, repeat: int = 7, number: int = 50) -> float:

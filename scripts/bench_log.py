@@ -25,8 +25,8 @@ import os
 import tempfile
 import time
 
-from mjflap.flightlog import FlightLog
-from mjflap.sim import load_simulation
+from mjflap.logs.flightlog import FlightLog
+from mjflap.sim.simulation import load_simulation
 
 CONFIGS = {
     "default: chunk CRC32, no compression, Foxglove 500 Hz, background": {},

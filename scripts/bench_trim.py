@@ -8,9 +8,12 @@ from __future__ import annotations
 import statistics
 import time
 
-from mjflap import coefficients, periodic, stability, trim
-from mjflap.model import hawkmoth_morphology
-from mjflap.wing import hawkmoth_planform
+from mjflap.core import coefficients
+from mjflap.flight import periodic
+from mjflap.flight import stability
+from mjflap.flight import trim
+from mjflap.sim.model import hawkmoth_morphology
+from mjflap.core.wing import hawkmoth_planform
 
 
 def main() -> None:

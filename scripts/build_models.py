@@ -1,11 +1,15 @@
-"""Regenerate models/hawkmoth.xml from mjflap.model.hawkmoth_morphology().
+"""Regenerate models/hawkmoth.xml from mjflap.sim.model.hawkmoth_morphology().
 
-    python scripts/build_models.py            # write models/hawkmoth.xml
+The top-level ``models/`` folder (Menagerie style) is the source of truth; the
+package ships a byte-equal mirror in ``mjflap/models/`` (written here too,
+checked by tests/test_model.py) so that an installed wheel uses the same file.
+
+    python scripts/build_models.py            # write models/hawkmoth.xml and its mirror
     python scripts/build_models.py --check    # exit 1 if the committed file is stale
     python scripts/build_models.py --bumblebee out/bumblebee.xml   # another insect
 
 The bumblebee shows that any Morphology builds; it is illustrative (see
-mjflap.model.BUMBLEBEE) and not committed.
+mjflap.sim.model.BUMBLEBEE) and not committed.
 """
 
 from __future__ import annotations
@@ -16,8 +20,8 @@ from pathlib import Path
 
 import mujoco
 
-from mjflap.model import (
-    DEFAULT_MODEL_PATH,
+from mjflap.sim.model import (
+    PACKAGED_MODELS,
     build_xml,
     bumblebee_morphology,
     check_model,
@@ -25,10 +29,32 @@ from mjflap.model import (
 )
 
 
+REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
+#: files of models/ mirrored byte-equal into the package
+MIRRORED = ("hawkmoth.xml", "scene.xml", "LICENSE")
+
+
+def _mirror(check: bool) -> int:
+    """Copy (or compare) models/ -> mjflap/models/; 1 where a mirror is stale."""
+    stale = 0
+    for name in MIRRORED:
+        src, dst = REPO_MODELS / name, PACKAGED_MODELS / name
+        if check:
+            if not dst.is_file() or dst.read_bytes() != src.read_bytes():
+                print(f"{dst} differs from {src}; run scripts/build_models.py", file=sys.stderr)
+                stale = 1
+        else:
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            dst.write_bytes(src.read_bytes())
+    return stale
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="only compare, do not write")
-    parser.add_argument("--output", type=Path, default=DEFAULT_MODEL_PATH)
+    parser.add_argument("--output", type=Path, default=REPO_MODELS / "hawkmoth.xml",
+                        help="where to write the hawkmoth (default: models/hawkmoth.xml; the "
+                             "packaged mirror is written beside it when this is the default)")
     parser.add_argument("--bumblebee", type=Path, default=None,
                         help="also write the illustrative bumblebee model here")
     args = parser.parse_args(argv)
@@ -45,6 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(xml)
         print(f"wrote {args.output}")
+    if args.output.resolve() == (REPO_MODELS / "hawkmoth.xml").resolve():
+        if _mirror(args.check):
+            return 1
+        print(f"{PACKAGED_MODELS} {'matches' if args.check else 'mirrors'} {REPO_MODELS}")
     if args.bumblebee is not None:
         bee = build_xml(bumblebee_morphology())
         check_model(mujoco.MjModel.from_xml_string(bee))

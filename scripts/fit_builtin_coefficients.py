@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mjflap.fitting import fit_cases
-from mjflap.wabbit import builtin_case
+from mjflap.cases.fitting import fit_cases
+from mjflap.cases.wabbit import builtin_case
 
 BUMBLEBEE = "bumblebee_forward"
 MUSCA = ("musca_phi129.76_phim10.34_dTau0.00", "musca_phi120.00_phim20.00_dTau0.05")

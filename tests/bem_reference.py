@@ -1,7 +1,7 @@
 """Slow, obvious per-strip blade-element model written from eq 2.4 directly.
 
-Pure numpy and Python loops, deliberately independent of mjflap.regressors and
-of the lumped coefficients of mjflap.coefficients.bem: only the planform strips
+Pure numpy and Python loops, deliberately independent of mjflap.core.regressors and
+of the lumped coefficients of mjflap.core.coefficients.bem: only the planform strips
 and the BEMParameters curves (eq 2.5) are shared. Used by tests/test_aero.py to
 check the compiled regressor kernel.
 

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjflap import model as M
-from mjflap.actuation import (
+from mjflap.sim import model as M
+from mjflap.sim.actuation import (
     FEEDFORWARD_HARMONICS,
     FEEDFORWARD_TOLERANCE,
     Actuation,
@@ -18,7 +18,7 @@ from mjflap.actuation import (
     feedforward_harmonics,
 )
 from mjflap.errors import InputError
-from mjflap.kinematics import PeriodicSpline, WingKinematics, preset
+from mjflap.core.kinematics import PeriodicSpline, WingKinematics, preset
 
 
 def track(kin: WingKinematics, *, free: bool, disturb: bool, wingbeats: int = 4):

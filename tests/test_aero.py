@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from bem_reference import strip_bem
 
-from mjflap import aero
-from mjflap.coefficients import BEMParameters, CoefficientSet, bem, eq25_fit_of_dickinson
+from mjflap.core import aero
+from mjflap.core.coefficients import BEMParameters, CoefficientSet, bem, eq25_fit_of_dickinson
 from mjflap.errors import InputError
-from mjflap.kinematics import preset
-from mjflap.regressors import StripWeights, regressors
-from mjflap.wing import from_edges, hawkmoth_planform
+from mjflap.core.kinematics import preset
+from mjflap.core.regressors import StripWeights, regressors
+from mjflap.core.wing import from_edges, hawkmoth_planform
 
 RHO = 1.225  # ISA sea-level air [kg/m^3]
 
@@ -310,7 +310,7 @@ def test_rotational_torque_equals_strip_reference(pi):
 
 def test_unknown_coefficient_set_lists_known_names(capsys):
     from mjflap.cli import main
-    from mjflap.coefficients import builtin_names, load
+    from mjflap.core.coefficients import builtin_names, load
 
     names = builtin_names()
     assert names
@@ -329,8 +329,8 @@ def test_state_path_equals_generic_evaluate():
     must equal the generic evaluate() fed with the state's T_w-g and rates."""
     from dataclasses import replace as _replace
 
-    from mjflap import aero
-    from mjflap.kinematics import preset as _preset
+    from mjflap.core import aero
+    from mjflap.core.kinematics import preset as _preset
 
     cs = bem(PLANFORMS[0], RHO)
     kin = _replace(_preset("hawkmoth-hover"), stroke_plane_angle=0.4)

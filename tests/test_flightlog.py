@@ -1,4 +1,4 @@
-"""MCAP flight logs: written by mjflap.flightlog, read by the mcap library's own
+"""MCAP flight logs: written by mjflap.logs.flightlog, read by the mcap library's own
 readers and by the TypeScript @mcap/core reader (tests/js)."""
 
 from __future__ import annotations
@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
-from mjflap.coefficients import CoefficientSet
+from mjflap.core.coefficients import CoefficientSet
 from mjflap.errors import InputError
-from mjflap.flightlog import (
+from mjflap.logs.flightlog import (
     AERO_FIELDS,
     FlightLog,
     kinematics_from_dict,
     kinematics_to_dict,
     parse_ros2msg,
 )
-from mjflap.kinematics import preset
-from mjflap.sim import load_simulation
+from mjflap.core.kinematics import preset
+from mjflap.sim.simulation import load_simulation
 
 JS = Path(__file__).parent / "js"
 NUMERIC = ["/mjflap/state", "/mjflap/wings", "/mjflap/aero/right", "/mjflap/aero/left",
@@ -174,7 +174,7 @@ def test_independent_typescript_reader(flight):
 @pytest.mark.parametrize("kw", [{}, {"decimation": 3, "chunk_steps": 50},
                                 {"background": False, "compression": ""}])
 def test_chunked_logging_equals_per_step_observer_logging(tmp_path, kw):
-    from mjflap import replay
+    from mjflap.logs import replay
 
     recs = []
     for chunked in (True, False):

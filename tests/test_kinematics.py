@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mjflap.errors import InputError
-from mjflap.kinematics import (
+from mjflap.core.kinematics import (
     TABLE2,
     FourierSeries,
     HoverParameters,
@@ -357,7 +357,7 @@ def test_mismatched_harmonics_rejected():
 def test_compiled_state_equals_numpy_eq21_functions():
     """KinematicState uses a compiled kernel; it must equal the readable eq 2.1/2.2
     functions (themselves tested against elementary rotations and finite differences)."""
-    from mjflap.kinematics import (
+    from mjflap.core.kinematics import (
         angular_acceleration_wing,
         angular_velocity_wing,
         rotation_wing_to_global,

@@ -1,4 +1,4 @@
-"""Power-optimal kinematics (mjflap.optimize, paper §4)."""
+"""Power-optimal kinematics (mjflap.flight.optimize, paper §4)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from mjflap import aero, coefficients, optimize
-from mjflap.wing import hawkmoth_planform
+from mjflap.core import aero
+from mjflap.core import coefficients
+from mjflap.flight import optimize
+from mjflap.core.wing import hawkmoth_planform
 
 FAST = {"maxiter": 15, "popsize": 6, "random_starts": 2, "starts_polished": 2,
         "samples_verify": 400}

@@ -1,4 +1,4 @@
-"""Periodic-orbit trim in MuJoCo and Floquet analysis (mjflap.periodic)."""
+"""Periodic-orbit trim in MuJoCo and Floquet analysis (mjflap.flight.periodic)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from mjflap import coefficients, periodic, stability, trim
+from mjflap.core import coefficients
+from mjflap.flight import periodic
+from mjflap.flight import stability
+from mjflap.flight import trim
 from mjflap.cli import main
 from mjflap.errors import InputError
-from mjflap.sim import held_model
-from mjflap.wing import hawkmoth_planform
+from mjflap.sim.simulation import held_model
+from mjflap.core.wing import hawkmoth_planform
 
 
 @pytest.fixture(scope="module")
@@ -181,7 +184,7 @@ def test_cli_stability_floquet(capsys):
 
 
 def test_cli_fly_from_trim_held_model_is_clear_error(tmp_path, capsys):
-    from mjflap.model import build_xml, hawkmoth_morphology
+    from mjflap.sim.model import build_xml, hawkmoth_morphology
 
     held = tmp_path / "held.xml"
     held.write_text(build_xml(hawkmoth_morphology(), free=False))

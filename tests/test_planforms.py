@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mjflap.errors import InputError
-from mjflap.planforms import (
+from mjflap.core.planforms import (
     WABBIT_CASES,
     bumblebee_outline,
     bumblebee_planform,
@@ -20,7 +20,7 @@ from mjflap.planforms import (
     planform_for_wabbit,
     read_png,
 )
-from mjflap.wing import HAWKMOTH_MEAN_CHORD, HAWKMOTH_R1, HAWKMOTH_R2, HAWKMOTH_WING_LENGTH
+from mjflap.core.wing import HAWKMOTH_MEAN_CHORD, HAWKMOTH_R1, HAWKMOTH_R2, HAWKMOTH_WING_LENGTH
 
 
 def _shoelace(x: np.ndarray, y: np.ndarray) -> float:

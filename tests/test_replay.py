@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjflap import replay
+from mjflap.logs import replay
 from mjflap.cli import main
 from mjflap.errors import InputError
-from mjflap.flightlog import FlightLog
-from mjflap.sim import load_simulation
+from mjflap.logs.flightlog import FlightLog
+from mjflap.sim.simulation import load_simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,8 +69,8 @@ def test_export_csv_npz_and_plot(log_path, tmp_path):
 
 FLY_SCRIPT = """
 import sys
-from mjflap.flightlog import FlightLog
-from mjflap.sim import load_simulation
+from mjflap.logs.flightlog import FlightLog
+from mjflap.sim.simulation import load_simulation
 sim = load_simulation()
 with FlightLog(sys.argv[1], sim) as log:
     sim.observers = (log,)

@@ -9,12 +9,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjflap import aero, coefficients
-from mjflap import model as M
+from mjflap.core import aero
+from mjflap.core import coefficients
+from mjflap.sim import model as M
 from mjflap.cli import main as cli_main
 from mjflap.errors import InputError, SimulationError
-from mjflap.kinematics import preset
-from mjflap.sim import (
+from mjflap.core.kinematics import preset
+from mjflap.sim.simulation import (
     W_VEC,
     Simulation,
     Trajectory,
@@ -24,7 +25,7 @@ from mjflap.sim import (
     load_simulation,
     load_trajectory,
 )
-from mjflap.wing import hawkmoth_planform
+from mjflap.core.wing import hawkmoth_planform
 
 DENSITY = 1.225
 

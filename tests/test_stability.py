@@ -1,4 +1,4 @@
-"""Cycle-averaged linear stability model (mjflap.stability)."""
+"""Cycle-averaged linear stability model (mjflap.flight.stability)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from mjflap import coefficients, stability, trim
+from mjflap.core import coefficients
+from mjflap.flight import stability
+from mjflap.flight import trim
 from mjflap.cli import main
-from mjflap.model import hawkmoth_morphology
-from mjflap.wing import hawkmoth_planform
+from mjflap.sim.model import hawkmoth_morphology
+from mjflap.core.wing import hawkmoth_planform
 
 
 @pytest.fixture(scope="module")
@@ -79,9 +81,9 @@ def test_independent_bem_reference_derivatives(result):
     """X_u and Z_w from the slow per-strip BEM of tests/bem_reference.py."""
     from bem_reference import strip_bem
 
-    from mjflap.aero import PAPER_MIRROR
-    from mjflap.coefficients import eq25_fit_of_dickinson
-    from mjflap.trim import cached_hover_kinematics
+    from mjflap.core.aero import PAPER_MIRROR
+    from mjflap.core.coefficients import eq25_fit_of_dickinson
+    from mjflap.flight.trim import cached_hover_kinematics
 
     tr = result.trim
     planform = hawkmoth_planform()
@@ -112,7 +114,7 @@ def test_cli_stability_json(capsys, tmp_path):
     """`stability --json --log`: averaged.eigenvalues and floquet.multipliers are flat
     lists of [re, im] with mode descriptions; the verification flight from the
     periodic orbit is logged and replays bit for bit."""
-    from mjflap import replay
+    from mjflap.logs import replay
 
     log = tmp_path / "stability.mcap"
     assert main(["stability", "--json", "--wingbeats", "3", "--log", str(log)]) == 0
@@ -147,7 +149,7 @@ def test_cli_stability_held_model_is_clear_error(tmp_path, capsys):
     (--no-floquet); the periodic/Floquet part stops at once with a clear error."""
     import time
 
-    from mjflap.model import build_xml
+    from mjflap.sim.model import build_xml
 
     held = tmp_path / "held.xml"
     held.write_text(build_xml(hawkmoth_morphology(), free=False))

@@ -1,4 +1,4 @@
-"""Averaged hover trim (mjflap.trim)."""
+"""Averaged hover trim (mjflap.flight.trim)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from mjflap import coefficients, trim
+from mjflap.core import coefficients
+from mjflap.flight import trim
 from mjflap.cli import main
 from mjflap.errors import InputError
-from mjflap.kinematics import HAWKMOTH_HOVER, hover_kinematics
-from mjflap.model import hawkmoth_morphology
-from mjflap.wing import hawkmoth_planform
+from mjflap.core.kinematics import HAWKMOTH_HOVER, hover_kinematics
+from mjflap.sim.model import hawkmoth_morphology
+from mjflap.core.wing import hawkmoth_planform
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,7 @@ def test_trim_fast(bem, morph):
 def test_trim_moment_reference_independent_check(default_trim, bem, morph):
     """Moment about the mean CoM recomputed from aero.tethered-style per-wing sums
     (torque about each pivot + lever arm), independent of averaged_loads."""
-    from mjflap.aero import PAPER_MIRROR, evaluate_state
+    from mjflap.core.aero import PAPER_MIRROR, evaluate_state
 
     r = default_trim
     geo = trim.body_geometry(morph)
@@ -141,7 +142,7 @@ def test_cli_trim_bad_unknown(capsys):
 def test_geometry_from_packaged_model_matches_morphology(morph):
     """Masses, inertias, pivots and stroke plane read off models/hawkmoth.xml equal
     the morphology they were generated from (to the XML's print rounding)."""
-    from mjflap.model import load_model
+    from mjflap.sim.model import load_model
 
     a = trim.body_geometry(morph)
     b = trim.geometry_from_model(load_model(), hawkmoth_planform())
@@ -155,7 +156,7 @@ def test_cli_trim_model_file(tmp_path, capsys, morph):
     """`trim --model FILE` takes the mass from the file: a held (no free joint)
     copy of the hawkmoth trims like the default; a 20 % heavier body needs a
     higher frequency and the weight follows the file."""
-    from mjflap.model import build_xml
+    from mjflap.sim.model import build_xml
 
     held = tmp_path / "held.xml"
     held.write_text(build_xml(morph, free=False))
@@ -178,7 +179,7 @@ def test_cli_trim_model_file(tmp_path, capsys, morph):
 
 
 def test_cli_trim_model_asymmetric_is_input_error(tmp_path, capsys, morph):
-    from mjflap.model import build_xml
+    from mjflap.sim.model import build_xml
 
     xml = build_xml(morph, free=False)
     i = xml.index('<body name="wing_left"')

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from mjflap import wabbit
+from mjflap.cases import wabbit
 from mjflap.errors import InputError
-from mjflap.kinematics import angular_acceleration_wing, angular_velocity_wing
-from mjflap.wabbit import (
+from mjflap.core.kinematics import angular_acceleration_wing, angular_velocity_wing
+from mjflap.cases.wabbit import (
     BUILTIN_CASES,
     DATA_DIR,
     NORMAL_FLIP,
@@ -267,7 +267,7 @@ def _edit_line(path, lineno, column, value):
 def test_copy_loads(run_copy):
     case = load_wabbit(run_copy)
     assert case.name == "run" and case.time.size > 3000
-    assert "PLACEHOLDER" in case.source  # folder name unknown to mjflap.planforms
+    assert "PLACEHOLDER" in case.source  # folder name unknown to mjflap.core.planforms
 
 
 def test_bad_nan(run_copy):

@@ -5,11 +5,11 @@ the current state) -> actuation + aerodynamics (one compiled kernel) ->
 ``mj_step2`` (actuation, dynamics, integration), so the loads of step k are
 computed from the state at t_k, as MuJoCo documents for forces that depend on
 the current state. The aerodynamics is the shared evaluation path of
-:mod:`mjflap.regressors` (regressors x coefficients, eq 2.6-2.14 of Nakata, Liu
+:mod:`mjflap.core.regressors` (regressors x coefficients, eq 2.6-2.14 of Nakata, Liu
 & Bomphrey 2015), fed from the MuJoCo state:
 
 * wing rotation R = ``data.xmat`` of the wing body (wing frame -> world; the
-  wing body frame is the eq 2.1 wing frame, see :mod:`mjflap.model`);
+  wing body frame is the eq 2.1 wing frame, see :mod:`mjflap.sim.model`);
 * angular velocity omega = ``data.cvel[wing, 0:3]`` (world), pivot velocity
   v_p = ``cvel[wing, 3:6] + omega x (p_pivot - subtree_com[root])``; the air
   velocity seen by the pivot is v_p - wind (uniform, steady wind);
@@ -42,7 +42,7 @@ the current state. The aerodynamics is the shared evaluation path of
 
 With the body held (no free joint) and no wind the pivot is at rest in still
 air and the exact lumped forms of eq 2.6 are used; otherwise the strip path of
-:mod:`mjflap.regressors` on the planform resampled to :data:`STRIPS` strips.
+:mod:`mjflap.core.regressors` on the planform resampled to :data:`STRIPS` strips.
 
 RK4 is refused: ``mj_step2`` integrates it as Euler with one force evaluation,
 which would silently change the integrator. Divergence (MuJoCo warnings such
@@ -59,7 +59,7 @@ view costs an atomic incref/decref pair per step, a third of the kernel's time
 (measured). State is read into registers once per wing. The actuation is
 evaluated once when both sides follow the same series (the default mirror
 image), with the feedforward truncated to the harmonics it needs
-(:data:`mjflap.actuation.FEEDFORWARD_TOLERANCE`). Per step (hawkmoth, free
+(:data:`mjflap.sim.actuation.FEEDFORWARD_TOLERANCE`). Per step (hawkmoth, free
 body, 12 strips; ``scripts/bench_step.py --components``): actuation ~0.15 us,
 strips ~0.45 us (one atan2 per strip and wing, ~11 ns each, shared by the force
 and torque sums), the rest ~0.3 us.
@@ -92,12 +92,12 @@ import numpy as np
 from numba import njit, types
 from numba.extending import intrinsic
 
-from . import aero
-from .actuation import Actuation
-from .coefficients import CoefficientSet
-from .errors import InputError, SimulationError
-from .kinematics import WingKinematics
-from .model import (
+from mjflap.core import aero
+from mjflap.sim.actuation import Actuation
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.errors import InputError, SimulationError
+from mjflap.core.kinematics import WingKinematics
+from mjflap.sim.model import (
     HOVER_KEY,
     JOINT_KINDS,
     MIRROR,
@@ -110,7 +110,7 @@ from .model import (
     air_properties,
     check_model,
 )
-from .regressors import GROUP_NAMES, StripWeights, _sample
+from mjflap.core.regressors import GROUP_NAMES, StripWeights, _sample
 
 __all__ = ["AeroInjector", "STRIPS", "Simulation", "StepRecord", "Trajectory",
            "load_simulation", "load_trajectory", "reference_loads"]
@@ -118,7 +118,7 @@ __all__ = ["AeroInjector", "STRIPS", "Simulation", "StepRecord", "Trajectory",
 #: Strips of the resampled planform used when the pivot moves relative to the
 #: air (body motion or wind). 12 strips keep the per-step cost low; the strip
 #: sums are normalised so that with the pivot at rest they equal the lumped
-#: eq 2.6 forms exactly (mjflap.regressors). Quadrature error against 400
+#: eq 2.6 forms exactly (mjflap.core.regressors). Quadrature error against 400
 #: strips (cycle-mean force / power, both wings, bem and CIQSM sets,
 #: hawkmoth-hover and table2): <= 0.06 % / 0.04 % in 0.5 m/s wind, up to
 #: 0.31 % / 0.18 % at 3 m/s (8 strips: 0.51 % / 0.37 %; 100: 0.004 %).
@@ -170,7 +170,7 @@ def _cross_into(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def _actuate(t, buf, ip, fp, aout):  # pragma: no cover - compiled
-    """:func:`mjflap.actuation._apply` on the series packed in ``fp``, the
+    """:func:`mjflap.sim.actuation._apply` on the series packed in ``fp``, the
     controls scattered into ``buf`` (ctrl): the same operations in the same
     order (bit-identical results), accumulated in registers instead of
     through ``out`` (which the compiler must otherwise reload and store in
@@ -228,7 +228,7 @@ def _step_kernel(t, k, buf, warn, ip, fp, ws, rec):  # pragma: no cover - compil
 
     buf: float64 view over the mjData arrays (offsets in ``ip``); warn:
     ``data.warning.number``; ip/fp: integer/float parameters (layouts I_*,
-    F_*; the actuation series of :mod:`mjflap.actuation` packed into fp); ws
+    F_*; the actuation series of :mod:`mjflap.sim.actuation` packed into fp); ws
     (W_ROWS, N_OUT): loads of both wings (world), actuation reference and
     scratch (layout W_*); rec: trajectory rows, row k // every written when
     k % every == 0 and it fits. Few arguments: each costs ~65 ns to unbox.
@@ -520,7 +520,7 @@ class Trajectory:
     force_terms / torque_terms (N, 2, 5, 3) and power_terms (N, 2, 5): the
     same split into the eq 2.3 terms (:data:`GROUP_NAMES` order);
     joint_target / joint_target_rate (N, 6): reference angle [rad] and rate
-    [rad/s] of the hinges in :data:`mjflap.model.WING_JOINTS` order;
+    [rad/s] of the hinges in :data:`mjflap.sim.model.WING_JOINTS` order;
     joint_qpos_adr (6,): qpos addresses of those hinges; timestep [s];
     frequency: wingbeat frequency of the right wing [Hz]; meta: provenance.
     """
@@ -795,14 +795,14 @@ def reference_loads(model: mujoco.MjModel, data: mujoco.MjData, coeffs: Coeffici
                     still: bool = False, qacc: np.ndarray | None = None
                     ) -> dict[str, np.ndarray]:
     """Pure-numpy reference of the injected loads, from MuJoCo's own velocity
-    and acceleration queries and :func:`mjflap.aero.evaluate`.
+    and acceleration queries and :func:`mjflap.core.aero.evaluate`.
 
     Works on a copy of ``data`` (its qpos, qvel, and ``qacc`` or data.qacc). Velocity:
     ``mj_objectVelocity`` of the wing body at its frame origin, the pivot; acceleration:
     ``mj_rnePostConstraint`` + ``mj_objectAcceleration`` with the gravity offset
     removed. The left wing is evaluated as the mirror image (R' = S R D,
     omega' = -S omega, v' = S v, in world) and its loads mirrored back with
-    :meth:`mjflap.aero.AeroResult.mirrored`. Returns ``out`` (2, N_OUT) in
+    :meth:`mjflap.core.aero.AeroResult.mirrored`. Returns ``out`` (2, N_OUT) in
     the layout of :attr:`AeroInjector.out` and ``xfrc`` (2, 6).
     """
     wind = np.zeros(3) if wind is None else np.asarray(wind, float)
@@ -1227,7 +1227,7 @@ def _held_spec(spec: mujoco.MjSpec) -> mujoco.MjSpec:
 def held_model(model_path: str | Path | None = None) -> mujoco.MjModel:
     """The insect model with its body held still (welded to the world at the
     model's thorax pose), from a file or the default hawkmoth."""
-    from .model import build_spec, hawkmoth_morphology
+    from mjflap.sim.model import build_spec, hawkmoth_morphology
 
     if model_path is None:
         spec = build_spec(hawkmoth_morphology(), free=False)
@@ -1251,10 +1251,10 @@ def load_simulation(model_path: str | Path | None = None, kinematics: str | Wing
     hawkmoth), kinematics preset, coefficients (``bem``, a built-in CIQSM set
     name or a coefficient JSON file; rescaled onto the hawkmoth planform and
     the model's air density)."""
-    from . import coefficients
-    from .kinematics import preset
-    from .model import load_model
-    from .wing import hawkmoth_planform
+    from mjflap.core import coefficients
+    from mjflap.core.kinematics import preset
+    from mjflap.sim.model import load_model
+    from mjflap.core.wing import hawkmoth_planform
 
     model = held_model(model_path) if fixed_body else load_model(model_path)
     check_model(model)

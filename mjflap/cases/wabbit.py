@@ -72,17 +72,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import Case, WingRecord
-from .errors import InputError
-from .kinematics import PERMUTATION
-from .wing import Planform, from_edges
+from mjflap.cases.case import Case, WingRecord
+from mjflap.errors import InputError
+from mjflap.core.kinematics import PERMUTATION
+from mjflap.core.wing import Planform, from_edges
 
 #: our wing (x, y, z) -> WABBIT wing (x_w, y_w, z_w) components: v_w = C v_ours.
 OURS_TO_WABBIT_WING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 #: flips our wing normal: a mirrored left wing's frame is S R D.
 NORMAL_FLIP = np.diag([1.0, -1.0, 1.0])
 
-DATA_DIR = Path(__file__).resolve().parent / "data" / "wabbit"
+DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "wabbit"
 BUILTIN_CASES: tuple[str, ...] = (
     "bumblebee_forward",
     "musca_phi129.76_phim10.34_dTau0.00",
@@ -410,7 +410,7 @@ def _fourier_outline_area(path: Path) -> float | None:
 
 def _planform(folder: Path, ini, params: Path) -> tuple[Planform, str]:
     try:
-        from .planforms import planform_for_wabbit  # written alongside; optional
+        from mjflap.core.planforms import planform_for_wabbit  # written alongside; optional
     except ImportError:
         planform_for_wabbit = None
     if planform_for_wabbit is not None:
@@ -419,7 +419,7 @@ def _planform(folder: Path, ini, params: Path) -> tuple[Planform, str]:
         except InputError:
             p = None  # not a folder name the planform module knows
         if p is not None:
-            return p, (f"planform {p.name!r} from mjflap.planforms.planform_for_wabbit"
+            return p, (f"planform {p.name!r} from mjflap.core.planforms.planform_for_wabbit"
                        f"({folder.name!r})")
     shape = ini.get("Insects", "WingShape", fallback="").strip()
     area = None
@@ -431,7 +431,7 @@ def _planform(folder: Path, ini, params: Path) -> tuple[Planform, str]:
     p = from_edges(lambda r: np.full_like(r, 0.25 * chord),
                    lambda r: np.full_like(r, -0.75 * chord),
                    root=0.0, tip=1.0, strips=50, name="placeholder_rectangle",
-                   source=f"PLACEHOLDER rectangle ({how}); no mjflap.planforms outline "
+                   source=f"PLACEHOLDER rectangle ({how}); no mjflap.core.planforms outline "
                    "for this folder")
     return p, f"PLACEHOLDER rectangular planform ({how})"
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .errors import InputError
-from .wing import Planform
+from mjflap.errors import InputError
+from mjflap.core.wing import Planform
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -128,7 +128,7 @@ JSON: ``density_kg_m3``, ``wing_length_m``, ``mean_chord_m``, ``frequency_hz``,
 ``stroke_plane_angle_rad`` (theta_sp of eq 2.1), optional ``freestream_m_s``
 (3-vector, air velocity in the lab frame, default [0, 0, 0]), optional
 ``vertical`` (unit 3-vector against gravity, default [0, 0, 1]), optional
-``planform`` (a name known to :func:`mjflap.planforms.planform`, e.g.
+``planform`` (a name known to :func:`mjflap.core.planforms.planform`, e.g.
 ``hawkmoth``; default: a rectangle of ``mean_chord_m`` x ``wing_length_m`` with
 the feathering axis at quarter chord), ``sides`` (list of ``"right"`` /
 ``"left"``), optional ``name``.
@@ -222,7 +222,7 @@ def _read_csv(path) -> dict[str, np.ndarray]:
 def _plain_planform(meta: dict, path, wing_length: float, mean_chord: float) -> Planform:
     name = meta.get("planform")
     if name is None:
-        from .wing import from_edges
+        from mjflap.core.wing import from_edges
 
         return from_edges(lambda r: np.full_like(r, 0.25 * mean_chord),
                           lambda r: np.full_like(r, -0.75 * mean_chord), root=0.0,
@@ -231,10 +231,10 @@ def _plain_planform(meta: dict, path, wing_length: float, mean_chord: float) -> 
     if not isinstance(name, str):
         raise InputError(f"{path}: field 'planform' must be a name, got {name!r}")
     try:
-        from .planforms import planform
+        from mjflap.core.planforms import planform
     except ImportError:
         if name == "hawkmoth":
-            from .wing import hawkmoth_planform
+            from mjflap.core.wing import hawkmoth_planform
 
             return hawkmoth_planform()
         raise InputError(f"{path}: field 'planform' = {name!r}: no planform module") from None
@@ -251,7 +251,7 @@ def load_plain(path) -> Case:
 
     from scipy.interpolate import CubicSpline
 
-    from .kinematics import (
+    from mjflap.core.kinematics import (
         angular_acceleration_wing,
         angular_velocity_wing,
         rotation_wing_to_global,
@@ -345,7 +345,7 @@ def save_plain(case: Case, path, *, stroke_plane_angle: float = 0.0,
     import json
     from pathlib import Path
 
-    from .kinematics import stroke_plane_rotation
+    from mjflap.core.kinematics import stroke_plane_rotation
 
     if not np.allclose(case.mirror, PLAIN_MIRROR):
         raise InputError(f"case {case.name!r}: plain format needs mirror diag(-1, 1, 1), "
@@ -401,7 +401,7 @@ def load_case(spec) -> Case:
     PARAMS.ini) or a plain-format case (folder, .csv or .json)."""
     from pathlib import Path
 
-    from . import wabbit
+    from mjflap.cases import wabbit
 
     spec_s = str(spec)
     if spec_s in wabbit.BUILTIN_CASES:
@@ -428,7 +428,7 @@ def synthetic_case(kinematics, coeffs, *, cycles: int = 2, samples_per_cycle: in
     model (``coeffs``), optionally with seeded Gaussian noise of relative size
     ``noise`` (fraction of each series' RMS). For benchmarks and tests of the
     fitting machinery only — it is not CFD. Paper frame (mirror X -> -X)."""
-    from .aero import evaluate_state
+    from mjflap.core.aero import evaluate_state
 
     state = kinematics.sample(samples_per_cycle, cycles)
     res = evaluate_state(coeffs, state)

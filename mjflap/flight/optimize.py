@@ -9,7 +9,7 @@ power counted as it comes: no elastic-storage penalty, as in the paper's
 
 on a horizontal stroke plane (theta_sp = 0, no elevation), with alpha_4.1
 measured from the stroke-plane normal (Table 2 convention; converted to eq 2.1
-by ``alpha = pi/2 - alpha_4.1`` exactly as :func:`mjflap.kinematics.eq41_kinematics`),
+by ``alpha = pi/2 - alpha_4.1`` exactly as :func:`mjflap.core.kinematics.eq41_kinematics`),
 subject to the three constraints of §4:
 
 1. weight support  <F_Z> / (m g) >= 1, m = 1579 mg (Willmott & Ellington 1997,
@@ -36,7 +36,7 @@ constraints are violated there, polished again at that
 resolution. The paper used a genetic algorithm + simplex hybrid (after Berman
 & Wang 2007); DE + SLSQP is the closest scipy equivalent.
 
-Evaluation: the fast tethered path (:func:`mjflap.aero.evaluate_state` of the
+Evaluation: the fast tethered path (:func:`mjflap.core.aero.evaluate_state` of the
 right wing; the left wing is its mirror image, so the pair has twice its
 vertical and forward force and power and zero lateral force), with the eq 4.1
 angles and their analytic derivatives computed directly (no FourierSeries
@@ -54,10 +54,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
-from .aero import evaluate_state
-from .coefficients import CoefficientSet
-from .errors import InputError
-from .kinematics import TABLE2, KinematicState, WingKinematics, eq41_kinematics
+from mjflap.core.aero import evaluate_state
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.errors import InputError
+from mjflap.core.kinematics import TABLE2, KinematicState, WingKinematics, eq41_kinematics
 
 PARAMETER_NAMES = ("a_p", "a_f0", "a_f1", "a_f2", "a_f3", "b_f1", "b_f2", "b_f3", "f")
 _DEG = math.pi / 180.0

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .flightlog import CDR_HEADER, PROFILE, FlightMetadata, kinematics_from_dict, parse_ros2msg
+from mjflap.errors import InputError
+from mjflap.logs.flightlog import CDR_HEADER, PROFILE, FlightMetadata, kinematics_from_dict, parse_ros2msg
 
 __all__ = ["FlightRecord", "LogReport", "export", "plot", "read_log", "render", "verify",
            "write_png"]
@@ -210,7 +210,7 @@ def logged_model(md: FlightMetadata):
     else the XML."""
     import mujoco
 
-    from .flightlog import model_from_binary
+    from mjflap.logs.flightlog import model_from_binary
 
     if md.model_mjb:
         try:
@@ -229,8 +229,8 @@ def rebuild_simulation(rec: FlightRecord):
     state equals the logged initial state bit for bit."""
     import mujoco
 
-    from .coefficients import CoefficientSet
-    from .sim import Simulation
+    from mjflap.core.coefficients import CoefficientSet
+    from mjflap.sim.simulation import Simulation
 
     md = rec.flight_metadata()
     if md.kinematics is None or md.coefficients is None:
@@ -319,7 +319,7 @@ def verify(rec: FlightRecord) -> dict:
     out["complete_log"] = rec.report.complete
     versions = {k[8:]: v for k, v in md.items() if k.startswith("version_")}
     if versions:
-        from .flightlog import _versions
+        from mjflap.logs.flightlog import _versions
 
         here = _versions()
         out["versions_differ"] = {k: [v, here.get(k)] for k, v in versions.items()

@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cases import Case
-from .coefficients import CoefficientSet, shape_scales
-from .errors import InputError, RankDeficiencyError
-from .regressors import FORCE_TERMS, TORQUE_TERMS, StripWeights, regressors, torque_matrix
+from mjflap.cases.case import Case
+from mjflap.core.coefficients import CoefficientSet, shape_scales
+from mjflap.errors import InputError, RankDeficiencyError
+from mjflap.core.regressors import FORCE_TERMS, TORQUE_TERMS, StripWeights, regressors, torque_matrix
 
 SAMPLES_PER_CYCLE = 1000
 #: singular values below this fraction of the largest count as zero

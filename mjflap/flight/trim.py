@@ -1,6 +1,6 @@
 """Wingbeat-averaged hover trim of a flapping insect (tethered quasi-steady loads).
 
-Problem. Find kinematic parameters (:class:`~mjflap.kinematics.HoverParameters`
+Problem. Find kinematic parameters (:class:`~mjflap.core.kinematics.HoverParameters`
 fields, left/right differences of them) and the body attitude such that the
 wingbeat-averaged aerodynamic force on the whole insect balances its weight
 and the averaged aerodynamic moment about its centre of mass vanishes.
@@ -9,7 +9,7 @@ Frames and conventions (all SI, angles in radians):
 
 * body frame B: the paper's global frame of the right wing (Nakata et al.
   2015, fig 1) attached to the thorax at its reference hover attitude
-  (:class:`~mjflap.model.Morphology`: thorax level, long axis ``body_angle``
+  (:class:`~mjflap.sim.model.Morphology`: thorax level, long axis ``body_angle``
   nose-up): X lateral to the right, Y forward, Z up. The stroke-plane angle
   ``HoverParameters.stroke_plane_angle`` is the eq 2.1 theta_sp in B
   (relative to the body); the pivots are the morphology pivots mapped into B
@@ -23,11 +23,11 @@ Frames and conventions (all SI, angles in radians):
 * In still air with the body at rest the aerodynamic loads in B do not depend
   on the attitude: the attitude only turns the resultant relative to gravity.
   The trim therefore evaluates the loads once per parameter set in B (fast
-  tethered evaluation, :func:`mjflap.aero.evaluate_state`, left wing the mirror
+  tethered evaluation, :func:`mjflap.core.aero.evaluate_state`, left wing the mirror
   image of a right wing following its own parameters) and rotates them.
 * Moments are taken about the wingbeat-mean centre of mass of the whole insect
   ``c = (sum_w m_w (p_w + <R_w r_cg>)) / M`` (body centre of mass at the origin
-  of B; wing centre of mass r_cg from :func:`mjflap.model.wing_inertia`):
+  of B; wing centre of mass r_cg from :func:`mjflap.sim.model.wing_inertia`):
   ``M_c = sum_w (<T_w> + (p_w - c) x <F_w>)`` with T_w the eq 2.13 torque about
   the pivot. About c the weight has no moment, and the mean wing inertial
   wrench vanishes over a periodic wingbeat, so M_c = 0 is the averaged
@@ -37,7 +37,7 @@ Frames and conventions (all SI, angles in radians):
   mass of the hawkmoth is the 1.579 g body of Willmott & Ellington 1997a, the
   mass of Nakata et al. 2015 §4, plus two wings).
 
-Unknowns. Any field of :class:`~mjflap.kinematics.HoverParameters` (applied to
+Unknowns. Any field of :class:`~mjflap.core.kinematics.HoverParameters` (applied to
 both wings), ``<field>_diff`` (left minus right: left = value + diff/2, right =
 value - diff/2; not for ``frequency``, which both wings share), ``body_pitch``
 and ``body_roll``. Balances: ``longitudinal`` = (world F_Y = 0, F_Z = W, M_X = 0),
@@ -62,10 +62,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import least_squares
 
-from .aero import PAPER_MIRROR, evaluate_state
-from .coefficients import CoefficientSet
-from .errors import InputError
-from .kinematics import (
+from mjflap.core.aero import PAPER_MIRROR, evaluate_state
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.errors import InputError
+from mjflap.core.kinematics import (
     HAWKMOTH_HOVER,
     HoverParameters,
     WingKinematics,
@@ -75,7 +75,7 @@ from .kinematics import (
 )
 
 if TYPE_CHECKING:
-    from .model import Morphology
+    from mjflap.sim.model import Morphology
 
 #: gravitational acceleration [m/s^2]; the value of the MuJoCo model (build_spec)
 GRAVITY = 9.81
@@ -233,7 +233,7 @@ class BodyGeometry:
 
 def body_geometry(morph: Morphology) -> BodyGeometry:
     """Pivot, masses and inertias of ``morph`` expressed in the body frame B."""
-    from .model import M_MAP, body_inertia, wing_inertia
+    from mjflap.sim.model import M_MAP, body_inertia, wing_inertia
 
     axis_rot = rot_y(-morph.body_angle)  # body-axis frame -> level thorax (MuJoCo axes)
     to_b = M_MAP.T  # MuJoCo thorax axes -> paper axes
@@ -262,7 +262,7 @@ def geometry_from_model(model, planform=None, *, source: str = "") -> BodyGeomet
     Body: every body of the thorax subtree except the two wings, lumped at its
     combined centre of mass (origin of B); B = the thorax frame in paper axes
     (``M_MAP^T``; the thorax frame is level at the hover attitude, see
-    :mod:`mjflap.model`). Wing: mass, centre of mass and inertia of
+    :mod:`mjflap.sim.model`). Wing: mass, centre of mass and inertia of
     ``wing_right`` in its body frame (the eq 2.1 wing frame). Pivot: site
     ``pivot_right``. Stroke plane: ``stroke_plane_right`` relative to the thorax
     must be ``M_MAP R_X(theta_sp)`` and ``wing_right`` relative to it the eq 2.1
@@ -273,7 +273,7 @@ def geometry_from_model(model, planform=None, *, source: str = "") -> BodyGeomet
     """
     import mujoco
 
-    from .model import (
+    from mjflap.sim.model import (
         M_MAP,
         MIRROR,
         P_WING,
@@ -287,7 +287,7 @@ def geometry_from_model(model, planform=None, *, source: str = "") -> BodyGeomet
     what = f"trim: model {source}" if source else "trim: model"
     check_model(model)
     if planform is None:
-        from .wing import hawkmoth_planform
+        from mjflap.core.wing import hawkmoth_planform
 
         planform = hawkmoth_planform()
     g = np.asarray(model.opt.gravity, float)
@@ -338,7 +338,7 @@ def geometry_from_model(model, planform=None, *, source: str = "") -> BodyGeomet
     if np.max(np.abs(rx - rot_x(theta_sp))) > MODEL_TOLERANCE:
         raise InputError(f"{what}: body {STROKE_PLANE_BODIES['right']!r} is not turned "
                          "about the lateral axis only (expected M_MAP R_X(theta_sp) relative "
-                         "to the thorax, mjflap.model)")
+                         "to the thorax, mjflap.sim.model)")
     rest = plane.T @ r_t.T @ data.xmat[wr].reshape(3, 3)
     if np.max(np.abs(rest - P_WING)) > MODEL_TOLERANCE:
         raise InputError(f"{what}: body {WING_BODIES['right']!r} at zero joint angles is not "
@@ -429,7 +429,7 @@ def averaged_loads(coeffs: CoefficientSet, geometry: BodyGeometry, config: Confi
 
 @functools.lru_cache(maxsize=64)
 def cached_hover_kinematics(p: HoverParameters) -> WingKinematics:
-    """:func:`~mjflap.kinematics.hover_kinematics` memoised on the (frozen,
+    """:func:`~mjflap.core.kinematics.hover_kinematics` memoised on the (frozen,
     hashable) parameters: the single source of the hover waveform."""
     return hover_kinematics(p)
 
@@ -545,7 +545,7 @@ def trim(coeffs: CoefficientSet, morph: Morphology | None = None, *,
     """Averaged hover trim (see module doc).
 
     coeffs: aerodynamic coefficients for the morphology's wing; morph: the
-    insect (default :func:`~mjflap.model.hawkmoth_morphology`); unknowns: names
+    insect (default :func:`~mjflap.sim.model.hawkmoth_morphology`); unknowns: names
     from :func:`valid_unknowns`; balance: ``longitudinal`` or ``full``; base:
     starting parameters; values: fixed (or starting) values of any variable
     [SI]; mass_scale: multiplies the weight; samples per wingbeat; max_nfev:
@@ -556,7 +556,7 @@ def trim(coeffs: CoefficientSet, morph: Morphology | None = None, *,
     """
     t0 = time.perf_counter()
     if morph is None and geometry is None:
-        from .model import hawkmoth_morphology
+        from mjflap.sim.model import hawkmoth_morphology
 
         morph = hawkmoth_morphology()
     unknowns = tuple(unknowns)

@@ -1,6 +1,6 @@
 """Prescribed-kinematics wing actuation: per-step controls for the wing servos.
 
-Every wing hinge of the model built by :mod:`mjflap.model` carries three
+Every wing hinge of the model built by :mod:`mjflap.sim.model` carries three
 actuators: a position servo ``<joint>`` (kp), a velocity servo ``<joint>_vel``
 (kv) and a torque motor ``<joint>_ff``. :class:`Actuation` sets, at time t,
 
@@ -18,7 +18,7 @@ samples of one wingbeat, projected on a Fourier series truncated to the
 harmonics it needs (:data:`FEEDFORWARD_TOLERANCE`). With the body free the
 residual (body-motion coupling, aerodynamic loads) is left to the servos.
 
-Fourier-series kinematics (:class:`mjflap.kinematics.FourierSeries`, e.g. the
+Fourier-series kinematics (:class:`mjflap.core.kinematics.FourierSeries`, e.g. the
 ``table2`` and ``hawkmoth-hover`` presets) are evaluated by a compiled kernel
 (numba) with one sin/cos per side and angle-addition (complex rotation)
 recurrences for the harmonics, once when both sides follow the same series
@@ -34,9 +34,9 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from .errors import InputError
-from .kinematics import FourierSeries, WingKinematics
-from .model import (
+from mjflap.errors import InputError
+from mjflap.core.kinematics import FourierSeries, WingKinematics
+from mjflap.sim.model import (
     FEEDFORWARD_ACTUATORS,
     HOVER_KEY,
     POSITION_ACTUATORS,
@@ -157,7 +157,7 @@ def _fourier_coefficients(kin: WingKinematics) -> tuple[np.ndarray, np.ndarray] 
 class Actuation:
     """Controls that make the wing hinges track prescribed kinematics.
 
-    model: an mjflap insect model (checked with :func:`mjflap.model.check_model`).
+    model: an mjflap insect model (checked with :func:`mjflap.sim.model.check_model`).
     kinematics_right: eq 2.1 kinematics of the right wing.
     kinematics_left: of the left wing; default the mirror image of the right
         (same joint angles, which the model's mirrored axes turn into a mirror

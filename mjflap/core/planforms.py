@@ -1,11 +1,11 @@
 """Named wing planforms: hawkmoth, bumblebee and housefly.
 
-All three are :class:`mjflap.wing.Planform` strip descriptions in the wing frame of
+All three are :class:`mjflap.core.wing.Planform` strip descriptions in the wing frame of
 eq 2.1: ``r`` along the feathering axis from the pivot (hinge), x chordwise, positive
 toward the leading edge, the feathering axis at x = 0.
 
 hawkmoth
-    :func:`mjflap.wing.hawkmoth_planform` (SI units, R = 48.3 mm, mean chord 18.3 mm;
+    :func:`mjflap.core.wing.hawkmoth_planform` (SI units, R = 48.3 mm, mean chord 18.3 mm;
     Nakata et al. 2015 Table 1 with Ellington's beta-distributed chord, r1 = 0.44,
     r2 = 0.51, axis at quarter chord).
 
@@ -78,8 +78,8 @@ from importlib import resources
 
 import numpy as np
 
-from .errors import InputError
-from .wing import Planform, hawkmoth_planform
+from mjflap.errors import InputError
+from mjflap.core.wing import Planform, hawkmoth_planform
 
 __all__ = [
     "KNOWN_PLANFORMS",

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .coefficients import CoefficientSet
-from .kinematics import KinematicState, WingKinematics
-from .regressors import GROUP_NAMES, StripWeights, loads, still_air_loads_from_angles
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.core.kinematics import KinematicState, WingKinematics
+from mjflap.core.regressors import GROUP_NAMES, StripWeights, loads, still_air_loads_from_angles
 
 __all__ = ["AeroResult", "GROUP_NAMES", "PAPER_MIRROR", "StripWeights", "evaluate",
            "evaluate_state", "tethered"]

@@ -4,7 +4,7 @@
         sim.observers.append(log)                  # or Simulation(..., observers=[log])
         sim.run(20)
 
-What the file holds (``mjflap replay FILE`` reads it back, :mod:`mjflap.replay`):
+What the file holds (``mjflap replay FILE`` reads it back, :mod:`mjflap.logs.replay`):
 
 * numeric channels, one message per logged step, ``ros2msg`` schemas
   (``mjflap_msgs/msg/...``) and ``cdr`` messages of float64 fields only, so every
@@ -102,10 +102,10 @@ from mcap.records import (
 from numba import njit, types
 from numba.extending import intrinsic
 
-from . import __version__
-from .errors import InputError
-from .kinematics import FourierSeries, PeriodicSpline, WingKinematics
-from .model import (
+from mjflap._version import __version__
+from mjflap.errors import InputError
+from mjflap.core.kinematics import FourierSeries, PeriodicSpline, WingKinematics
+from mjflap.sim.model import (
     FEEDFORWARD_ACTUATORS,
     POSITION_ACTUATORS,
     ROOT_JOINT,
@@ -114,7 +114,7 @@ from .model import (
     WING_BODIES,
     WING_JOINTS,
 )
-from .sim import call_void_pp, mujoco_function_address
+from mjflap.sim.simulation import call_void_pp, mujoco_function_address
 
 try:  # zstandard comes with mcap (its dependency); fall back to no compression
     import zstandard

@@ -2,18 +2,18 @@
 
 Part 1 (here): the cycle-averaged linear model. Stability derivatives are
 central finite differences of the wingbeat-mean aerodynamic force and moment
-(about the wingbeat-mean centre of mass, :mod:`mjflap.trim`) with respect to
+(about the wingbeat-mean centre of mass, :mod:`mjflap.flight.trim`) with respect to
 the body's translational velocity V and angular velocity Omega; with the body
 as one rigid body (wings' mass lumped in, wingbeat-mean inertia) they give the
 longitudinal and lateral state matrices, eigenvalues and modes.
 
 Part 2: the Floquet analysis of the time-periodic MuJoCo model lives in the
-simulation layer (:mod:`mjflap.periodic`); :func:`with_floquet` (marked section
+simulation layer (:mod:`mjflap.flight.periodic`); :func:`with_floquet` (marked section
 at the end of this module) fills :attr:`StabilityResult.floquet`, otherwise
 :meth:`StabilityResult.to_dict` reports ``"floquet": null``.
 
 Axes (stability axes S): body-fixed, coinciding at trim with the world axes of
-:mod:`mjflap.trim` (paper axes: X lateral right, Y forward, Z up). Body motion:
+:mod:`mjflap.flight.trim` (paper axes: X lateral right, Y forward, Z up). Body motion:
 
 =====  =================  ===========================================
 name   component          meaning
@@ -35,7 +35,7 @@ Z_w < 0 in both.
 How body motion enters the quasi-steady loads (per wing, in its wing frame,
 R the wing -> body rotation of eq 2.1, p the pivot relative to the centre of
 mass): pivot velocity relative to the (still) air ``R^T (V + Omega x p)``
-(strip-wise, :func:`mjflap.aero.evaluate`); wing angular velocity
+(strip-wise, :func:`mjflap.core.aero.evaluate`); wing angular velocity
 ``omega_rel + R^T Omega`` and its wing-frame rate
 ``domega_rel + (R^T Omega) x omega_rel`` (Omega constant in the body frame);
 the feathering rate used by the rotational terms is the spanwise component of
@@ -66,11 +66,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .aero import PAPER_MIRROR, evaluate
-from .coefficients import CoefficientSet
-from .errors import InputError
-from .kinematics import HoverParameters
-from .trim import (
+from mjflap.core.aero import PAPER_MIRROR, evaluate
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.errors import InputError
+from mjflap.core.kinematics import HoverParameters
+from mjflap.flight.trim import (
     GRAVITY,
     BodyGeometry,
     Configuration,
@@ -82,7 +82,7 @@ from .trim import (
 )
 
 if TYPE_CHECKING:
-    from .model import Morphology
+    from mjflap.sim.model import Morphology
 
 MOTION_NAMES = ("v", "u", "w", "q", "p", "r")  # columns: V_X, V_Y, V_Z, Om_X, Om_Y, Om_Z
 LOAD_NAMES = ("Y", "X", "Z", "M", "L", "N")  # rows: F_X, F_Y, F_Z, M_X, M_Y, M_Z
@@ -317,7 +317,7 @@ class StabilityResult:
     reference_speed: float
     reference_time: float
     floquet: dict | None = None
-    #: the MuJoCo periodic orbit (:class:`mjflap.periodic.PeriodicTrim`) behind
+    #: the MuJoCo periodic orbit (:class:`mjflap.flight.periodic.PeriodicTrim`) behind
     #: ``floquet`` (None without it)
     orbit: object | None = field(default=None, repr=False, compare=False)
 
@@ -371,13 +371,13 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
                        trim_result: TrimResult | None = None, samples: int = 200,
                        relative_step: float = 1e-3) -> StabilityResult:
     """Cycle-averaged linear model about ``trim_result`` (default: the default
-    longitudinal trim of :func:`mjflap.trim.trim` for ``coeffs``).
+    longitudinal trim of :func:`mjflap.flight.trim.trim` for ``coeffs``).
 
     Raises :class:`InputError` if the trim did not converge or is not left/right
     symmetric (the longitudinal/lateral split needs a symmetric trim).
     """
     if morph is None and (trim_result is None or trim_result.geometry is None):
-        from .model import hawkmoth_morphology
+        from mjflap.sim.model import hawkmoth_morphology
 
         morph = hawkmoth_morphology()
     tr = trim_result or trim(coeffs, morph)
@@ -408,7 +408,7 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
 
 
 # --------------------------------------------------------------------------
-# Floquet analysis of the MuJoCo model (mjflap.periodic): the time-periodic
+# Floquet analysis of the MuJoCo model (mjflap.flight.periodic): the time-periodic
 # MuJoCo dynamics linearised about the periodic hover orbit (monodromy matrix
 # over one wingbeat); fills StabilityResult.floquet (``mjflap stability --json``
 # prints it under "floquet", with the comparison against the averaged model).
@@ -418,7 +418,7 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
 def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
                  relative_step: float = 1e-4) -> StabilityResult:
     """``result`` with ``floquet`` filled: periodic trim of the MuJoCo model
-    (:func:`mjflap.periodic.periodic_trim`, started from ``result.trim``) and its
+    (:func:`mjflap.flight.periodic.periodic_trim`, started from ``result.trim``) and its
     Floquet multipliers, exponents and modes compared with the averaged
     eigenvalues. ``model``: free-flying MuJoCo model (default the packaged
     hawkmoth; it must match the morphology of the averaged trim). Raises
@@ -426,7 +426,7 @@ def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
     periodic trim (the message says why)."""
     from dataclasses import replace
 
-    from . import periodic  # MuJoCo: imported only here
+    from mjflap.flight import periodic  # MuJoCo: imported only here
 
     orbit = periodic.periodic_trim(coeffs, model, averaged=result.trim)
     if not orbit.converged:
@@ -439,7 +439,7 @@ def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
 def require_free_model(model, what: str = "stability") -> None:
     """Raise a clear :class:`InputError` (before anything is simulated) unless
     ``model`` has the free joint the periodic trim and Floquet analysis need."""
-    from . import periodic
+    from mjflap.flight import periodic
 
     try:
         periodic._root(model, what)
@@ -451,14 +451,14 @@ def verification_flight(result: StabilityResult, wingbeats: int = 5, attach=None
                         ) -> StabilityResult:
     """``result`` with ``floquet["verification_flight"]``: ``wingbeats`` wingbeats
     flown in MuJoCo from the periodic orbit (no perturbation), the deviation
-    from the orbit per wingbeat (:class:`mjflap.periodic.Flight`).
+    from the orbit per wingbeat (:class:`mjflap.flight.periodic.Flight`).
 
     attach: optional callable ``attach(sim)`` returning a context manager
     entered around the run (the CLI's ``--log`` flight log)."""
     import contextlib
     from dataclasses import replace
 
-    from . import periodic
+    from mjflap.flight import periodic
 
     if result.orbit is None or result.floquet is None:
         raise InputError("stability: the verification flight needs the periodic orbit "

@@ -48,8 +48,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .kinematics import _eq21_sample_sc
-from .wing import Planform
+from mjflap.core.kinematics import _eq21_sample_sc
+from mjflap.core.wing import Planform
 
 FORCE_TERMS = ("tc1", "tc2", "td1", "td2", "rc", "am1", "am2", "am3", "rd")
 TORQUE_TERMS = tuple(f"tt_{n}" for n in FORCE_TERMS) + tuple(f"rt_{n}" for n in FORCE_TERMS)
@@ -352,7 +352,7 @@ def loads(rot, omega, domega, dalpha, ddalpha, weights: StripWeights, lf, ltt, l
           pivot_velocity=None, pivot_acceleration=None):
     """Per-term global force/torque (N, 5, 3) and power (N, 5) of one wing, then
     their totals (N, 3), (N, 3), (N,); see :func:`regressors` for the inputs and
-    :mod:`mjflap.aero` for the meaning."""
+    :mod:`mjflap.core.aero` for the meaning."""
     omega = np.ascontiguousarray(omega, float)
     n = omega.shape[0]
     still = pivot_velocity is None and pivot_acceleration is None

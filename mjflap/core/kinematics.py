@@ -46,7 +46,7 @@ import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .errors import InputError
+from mjflap.errors import InputError
 
 # --------------------------------------------------------------------------
 # eq 2.1 and 2.2

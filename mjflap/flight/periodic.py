@@ -1,6 +1,6 @@
 """Periodic-orbit hover trim in MuJoCo and Floquet analysis of that orbit.
 
-The averaged trim (:mod:`mjflap.trim`) balances wingbeat-mean loads on a
+The averaged trim (:mod:`mjflap.flight.trim`) balances wingbeat-mean loads on a
 tethered insect. In the full multibody simulation (:class:`mjflap.sim.Simulation`,
 wings driven by servos, their inertial reactions shaking the body) hover is a
 PERIODIC ORBIT: a body state at phase 0 of the wingbeat that the one-wingbeat
@@ -8,7 +8,7 @@ map returns to itself, with no net displacement. This module finds that orbit
 by shooting and linearises the map about it (Floquet theory).
 
 Body state (stability axes = world axes at trim, paper axes of
-:mod:`mjflap.stability`: X right, Y forward, Z up; SI, radians) of the thorax
+:mod:`mjflap.flight.stability`: X right, Y forward, Z up; SI, radians) of the thorax
 (the free joint ``root``, origin at the body's centre of mass)::
 
     longitudinal  u = V_Y forward, w = V_Z up, q = Omega_X nose-up, theta pitch
@@ -18,7 +18,7 @@ V and Omega are in the HEADING frame (world axes turned by the yaw psi, so that
 the 8-state map respects yaw invariance; MuJoCo's free-joint angular velocity
 is body-frame and rotated accordingly); the attitude is R_WB = R_Z(psi) R_X(theta) R_Y(phi) in
 paper axes relative to the model's hover attitude (identity root quaternion),
-so ``theta`` is :mod:`mjflap.trim`'s ``body_pitch``. Position and yaw psi are
+so ``theta`` is :mod:`mjflap.flight.trim`'s ``body_pitch``. Position and yaw psi are
 left out of the state: the dynamics are invariant under horizontal/vertical
 translation and yaw (gravity along Z, uniform still air), their Floquet
 multipliers are exactly 1. So the monodromy matrix is 8 x 8 (lon, lat).
@@ -55,7 +55,7 @@ simulation in each of the 8 states (step ``relative_step`` x U_ref, U_ref / R,
 reported), multipliers mu = eig(M) and exponents lambda = ln(mu) / T (principal
 logarithm; a negative real multiplier gives Im lambda = pi / T, a period-doubling
 "flip", not a slow oscillation). Compared with the averaged eigenvalues of
-:func:`mjflap.stability.averaged_stability`: Wu & Sun (2012, J R Soc Interface
+:func:`mjflap.flight.stability.averaged_stability`: Wu & Sun (2012, J R Soc Interface
 9:2033) show that cycle averaging fails when the wing/body mass ratio and
 frequency ratio are hawkmoth-like, so differences are expected and reported,
 not forced to agree.
@@ -73,15 +73,15 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from .coefficients import CoefficientSet
-from .errors import InputError, SimulationError
-from .kinematics import HoverParameters, hover_kinematics, rot_x, rot_y, rot_z
-from .model import M_MAP, ROOT_JOINT, load_model
-from .sim import Simulation
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.errors import InputError, SimulationError
+from mjflap.core.kinematics import HoverParameters, hover_kinematics, rot_x, rot_y, rot_z
+from mjflap.sim.model import M_MAP, ROOT_JOINT, load_model
+from mjflap.sim.simulation import Simulation
 
 if TYPE_CHECKING:
-    from .model import Morphology
-    from .trim import TrimResult
+    from mjflap.sim.model import Morphology
+    from mjflap.flight.trim import TrimResult
 
 __all__ = ["LATERAL", "LONGITUDINAL", "STATES", "TOLERANCES", "Flight", "FloquetResult",
            "OrbitStart", "PeriodicTrim", "floquet", "fly", "parse_perturbation",
@@ -158,13 +158,13 @@ def _root(model: mujoco.MjModel, what: str) -> tuple[int, int]:
         got = "no joint named" if jid < 0 else "a non-free joint"
         raise InputError(f"{what}: the model has {got} {ROOT_JOINT!r} (a held body, e.g. "
                          "mjflap.sim.held_model()); a periodic orbit of free flight needs the "
-                         "free-flying model (mjflap.model.load_model())")
+                         "free-flying model (mjflap.sim.model.load_model())")
     return int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
 
 
 def state_scale(frequency: float, stroke_amplitude: float, wing_length: float) -> np.ndarray:
     """(8,) factors making the state dimensionless: 1/U_ref for velocities,
-    R/U_ref for rates, 1 for angles; U_ref = 2 Phi f R (as :mod:`mjflap.stability`)."""
+    R/U_ref for rates, 1 for angles; U_ref = 2 Phi f R (as :mod:`mjflap.flight.stability`)."""
     u_ref = 2.0 * stroke_amplitude * frequency * wing_length
     t_ref = wing_length / u_ref
     return np.array([1 / u_ref, 1 / u_ref, t_ref, 1.0, 1 / u_ref, t_ref, t_ref, 1.0])
@@ -411,14 +411,14 @@ def periodic_trim(coeffs: CoefficientSet, model: mujoco.MjModel | None = None, *
     coeffs: aerodynamic coefficients (as for the averaged trim); model: the
     free-flying insect (default: the packaged hawkmoth; a model without the
     free joint ``root`` raises :class:`InputError`); averaged: the averaged
-    trim to start from (default :func:`mjflap.trim.trim` of ``coeffs`` and
+    trim to start from (default :func:`mjflap.flight.trim.trim` of ``coeffs`` and
     ``morph``, which must be the model's morphology); max_iterations: Newton
     iterations per pass; max_passes: fixed-point passes on the wing
     quantities, stopped when the phase-0 wing offsets change by less than
     ``wing_tolerance`` [rad, rad/s scaled by T]. Never raises for
     non-convergence: the result says why (``converged``, ``reason``).
     """
-    from .trim import trim
+    from mjflap.flight.trim import trim
 
     t0 = time.perf_counter()
     model = load_model() if model is None else model
@@ -624,7 +624,7 @@ class FloquetResult:
         return out
 
     def to_dict(self, averaged=None) -> dict:
-        """JSON-ready summary; ``averaged``: a :class:`mjflap.stability.StabilityResult`
+        """JSON-ready summary; ``averaged``: a :class:`mjflap.flight.stability.StabilityResult`
         to compare with (nearest-exponent matching per block, not forced)."""
         def pairs(a: np.ndarray) -> list[list[float]]:
             return [[float(x.real), float(x.imag)] for x in a]
