@@ -9,10 +9,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mjflap.constants import AIR_DENSITY
 from mjflap.errors import MjflapError
-
-#: sea-level air density [kg/m^3] (ISA), used for the hawkmoth
-AIR_DENSITY = 1.225
 
 
 def _cases(specs: Sequence[str], skip_cycles: int):
@@ -155,9 +153,9 @@ def _trim_model(args: argparse.Namespace):
     from pathlib import Path
 
     from mjflap.core import coefficients
+    from mjflap.core.wing import hawkmoth_planform
     from mjflap.flight import trim
     from mjflap.sim.model import DEFAULT_MODEL_PATH, air_properties, hawkmoth_morphology, load_model
-    from mjflap.core.wing import hawkmoth_planform
 
     if not getattr(args, "model", None):
         return None, trim.body_geometry(hawkmoth_morphology()), _hawkmoth_coefficients(args.aero)
@@ -199,8 +197,8 @@ def cmd_trim(args: argparse.Namespace) -> int:
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
-    from mjflap.flight import stability
     from mjflap.errors import InputError
+    from mjflap.flight import stability
 
     model, geometry, cs = _trim_model(args)
     if args.no_floquet and args.log:
@@ -494,8 +492,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 def _trimmed_simulation(args: argparse.Namespace):
     """(orbit, simulation on the orbit plus --perturb, perturbation vector)."""
-    from mjflap.flight import periodic
     from mjflap.errors import InputError
+    from mjflap.flight import periodic
     from mjflap.sim.model import load_model
 
     if args.fixed_body:

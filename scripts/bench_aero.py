@@ -21,12 +21,10 @@ import time
 
 import numpy as np
 
-from mjflap.core import aero
-from mjflap.core import coefficients
-from mjflap.cases import fitting
-from mjflap.core import kinematics
-from mjflap.cases import validation
+from mjflap.cases import fitting, validation
 from mjflap.cases.case import synthetic_case
+from mjflap.constants import AIR_DENSITY
+from mjflap.core import aero, coefficients, kinematics
 from mjflap.core.wing import hawkmoth_planform
 
 
@@ -46,7 +44,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--trials", type=int, default=100_000)
     args = ap.parse_args()
-    cs = coefficients.bem(hawkmoth_planform(), 1.225)
+    cs = coefficients.bem(hawkmoth_planform(), AIR_DENSITY)
     kin = kinematics.preset("hawkmoth-hover")
     state = kin.sample(1000)
     rot, om, dom = state.rotation, state.angular_velocity, state.angular_acceleration

@@ -41,7 +41,14 @@ import time
 import mujoco
 from numba import njit
 
-from mjflap.sim.simulation import I_ACTFAST, I_NSTRIP, _c_api, _call_mm, _step_kernel, load_simulation
+from mjflap.sim.simulation import (
+    I_ACTFAST,
+    I_NSTRIP,
+    _c_api,
+    _call_mm,
+    _step_kernel,
+    load_simulation,
+)
 
 
 @njit(cache=True)

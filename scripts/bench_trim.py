@@ -8,18 +8,17 @@ from __future__ import annotations
 import statistics
 import time
 
+from mjflap.constants import AIR_DENSITY
 from mjflap.core import coefficients
-from mjflap.flight import periodic
-from mjflap.flight import stability
-from mjflap.flight import trim
-from mjflap.sim.model import hawkmoth_morphology
 from mjflap.core.wing import hawkmoth_planform
+from mjflap.flight import periodic, stability, trim
+from mjflap.sim.model import hawkmoth_morphology
 
 
 def main() -> None:
     morph = hawkmoth_morphology()
     for name in ("bem", "ciqsm-musca"):
-        cs = coefficients.load(name, planform=hawkmoth_planform(), density=1.225)
+        cs = coefficients.load(name, planform=hawkmoth_planform(), density=AIR_DENSITY)
         trim.trim(cs, morph)  # warm-up (numba, caches)
         trim.cached_hover_kinematics.cache_clear()
         times = []

@@ -28,7 +28,6 @@ from mjflap.sim.model import (
     hawkmoth_morphology,
 )
 
-
 REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
 #: files of models/ mirrored byte-equal into the package
 MIRRORED = ("hawkmoth.xml", "scene.xml", "LICENSE")

@@ -9,6 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from mjflap.core.kinematics import PeriodicSpline, WingKinematics, preset
+from mjflap.errors import InputError
 from mjflap.sim import model as M
 from mjflap.sim.actuation import (
     FEEDFORWARD_HARMONICS,
@@ -17,8 +19,6 @@ from mjflap.sim.actuation import (
     _evaluate,
     feedforward_harmonics,
 )
-from mjflap.errors import InputError
-from mjflap.core.kinematics import PeriodicSpline, WingKinematics, preset
 
 
 def track(kin: WingKinematics, *, free: bool, disturb: bool, wingbeats: int = 4):

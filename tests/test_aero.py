@@ -13,10 +13,10 @@ from bem_reference import strip_bem
 
 from mjflap.core import aero
 from mjflap.core.coefficients import BEMParameters, CoefficientSet, bem, eq25_fit_of_dickinson
-from mjflap.errors import InputError
 from mjflap.core.kinematics import preset
 from mjflap.core.regressors import StripWeights, regressors
 from mjflap.core.wing import from_edges, hawkmoth_planform
+from mjflap.errors import InputError
 
 RHO = 1.225  # ISA sea-level air [kg/m^3]
 

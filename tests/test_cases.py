@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from mjflap.cases.case import PLAIN_MIRROR, load_case, load_plain, save_plain
-from mjflap.errors import InputError
-from mjflap.core.kinematics import angular_acceleration_wing, angular_velocity_wing
 from mjflap.cases.wabbit import DATA_DIR, builtin_case
+from mjflap.core.kinematics import angular_acceleration_wing, angular_velocity_wing
+from mjflap.errors import InputError
 
 F = 25.0  # Hz
 THETA_SP = 0.3

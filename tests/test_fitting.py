@@ -11,14 +11,14 @@ import math
 import numpy as np
 import pytest
 
-from mjflap.core import aero
 from mjflap.cases.case import Case, WingRecord
-from mjflap.core.coefficients import bem
-from mjflap.errors import InputError, RankDeficiencyError
 from mjflap.cases.fitting import fit, fit_cases, prepare
-from mjflap.core.kinematics import FourierSeries, WingKinematics, variant_family
 from mjflap.cases.validation import pcc, score_case, subsample, validate
+from mjflap.core import aero
+from mjflap.core.coefficients import bem
+from mjflap.core.kinematics import FourierSeries, WingKinematics, variant_family
 from mjflap.core.wing import hawkmoth_planform
+from mjflap.errors import InputError, RankDeficiencyError
 
 RHO = 1.225
 PLANFORM = hawkmoth_planform(strips=40)

@@ -13,6 +13,7 @@ import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
 from mjflap.core.coefficients import CoefficientSet
+from mjflap.core.kinematics import preset
 from mjflap.errors import InputError
 from mjflap.logs.flightlog import (
     AERO_FIELDS,
@@ -21,7 +22,6 @@ from mjflap.logs.flightlog import (
     kinematics_to_dict,
     parse_ros2msg,
 )
-from mjflap.core.kinematics import preset
 from mjflap.sim.simulation import load_simulation
 
 JS = Path(__file__).parent / "js"

@@ -10,7 +10,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mjflap.errors import InputError
 from mjflap.core.kinematics import (
     TABLE2,
     FourierSeries,
@@ -24,6 +23,7 @@ from mjflap.core.kinematics import (
     rotation_wing_to_global,
     variant_family,
 )
+from mjflap.errors import InputError
 
 # --------------------------------------------------------------------------
 # Independent elementary rotations (right-handed, active)

@@ -9,10 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjflap.sim import model as M
-from mjflap.errors import InputError
 from mjflap.core.kinematics import rotation_wing_to_global
 from mjflap.core.wing import hawkmoth_planform
+from mjflap.errors import InputError
+from mjflap.sim import model as M
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mjflap.core import aero
-from mjflap.core import coefficients
-from mjflap.flight import optimize
+from mjflap.core import aero, coefficients
 from mjflap.core.wing import hawkmoth_planform
+from mjflap.flight import optimize
 
 FAST = {"maxiter": 15, "popsize": 6, "random_starts": 2, "starts_polished": 2,
         "samples_verify": 400}

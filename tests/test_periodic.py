@@ -8,14 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from mjflap.core import coefficients
-from mjflap.flight import periodic
-from mjflap.flight import stability
-from mjflap.flight import trim
 from mjflap.cli import main
-from mjflap.errors import InputError
-from mjflap.sim.simulation import held_model
+from mjflap.core import coefficients
 from mjflap.core.wing import hawkmoth_planform
+from mjflap.errors import InputError
+from mjflap.flight import periodic, stability, trim
+from mjflap.sim.simulation import held_model
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ import zlib
 import numpy as np
 import pytest
 
-from mjflap.errors import InputError
 from mjflap.core.planforms import (
     WABBIT_CASES,
     bumblebee_outline,
@@ -21,6 +20,7 @@ from mjflap.core.planforms import (
     read_png,
 )
 from mjflap.core.wing import HAWKMOTH_MEAN_CHORD, HAWKMOTH_R1, HAWKMOTH_R2, HAWKMOTH_WING_LENGTH
+from mjflap.errors import InputError
 
 
 def _shoelace(x: np.ndarray, y: np.ndarray) -> float:

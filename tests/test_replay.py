@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjflap.logs import replay
 from mjflap.cli import main
 from mjflap.errors import InputError
+from mjflap.logs import replay
 from mjflap.logs.flightlog import FlightLog
 from mjflap.sim.simulation import load_simulation
 

@@ -9,12 +9,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjflap.core import aero
-from mjflap.core import coefficients
-from mjflap.sim import model as M
 from mjflap.cli import main as cli_main
-from mjflap.errors import InputError, SimulationError
+from mjflap.core import aero, coefficients
 from mjflap.core.kinematics import preset
+from mjflap.core.wing import hawkmoth_planform
+from mjflap.errors import InputError, SimulationError
+from mjflap.sim import model as M
 from mjflap.sim.simulation import (
     W_VEC,
     Simulation,
@@ -25,7 +25,6 @@ from mjflap.sim.simulation import (
     load_simulation,
     load_trajectory,
 )
-from mjflap.core.wing import hawkmoth_planform
 
 DENSITY = 1.225
 

@@ -8,12 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from mjflap.core import coefficients
-from mjflap.flight import stability
-from mjflap.flight import trim
 from mjflap.cli import main
-from mjflap.sim.model import hawkmoth_morphology
+from mjflap.core import coefficients
 from mjflap.core.wing import hawkmoth_planform
+from mjflap.flight import stability, trim
+from mjflap.sim.model import hawkmoth_morphology
 
 
 @pytest.fixture(scope="module")

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from mjflap.core import coefficients
-from mjflap.flight import trim
 from mjflap.cli import main
-from mjflap.errors import InputError
+from mjflap.core import coefficients
 from mjflap.core.kinematics import HAWKMOTH_HOVER, hover_kinematics
-from mjflap.sim.model import hawkmoth_morphology
 from mjflap.core.wing import hawkmoth_planform
+from mjflap.errors import InputError
+from mjflap.flight import trim
+from mjflap.sim.model import hawkmoth_morphology
 
 
 @pytest.fixture(scope="module")

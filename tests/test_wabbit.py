@@ -13,8 +13,6 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from mjflap.cases import wabbit
-from mjflap.errors import InputError
-from mjflap.core.kinematics import angular_acceleration_wing, angular_velocity_wing
 from mjflap.cases.wabbit import (
     BUILTIN_CASES,
     DATA_DIR,
@@ -25,6 +23,8 @@ from mjflap.cases.wabbit import (
     eq21_angles,
     load_wabbit,
 )
+from mjflap.core.kinematics import angular_acceleration_wing, angular_velocity_wing
+from mjflap.errors import InputError
 
 #: rot_rel reproduction from the angles alone: relative to max |omega|.
 OMEGA_TOL_INTERIOR = 5e-5  # achieved ~2e-5 (bumblebee 1.7e-5, housefly 2.7e-5 / 1.9e-5)

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mjflap.errors import InputError
 from mjflap.core.wing import Planform
+from mjflap.errors import InputError
 
 
 @dataclass(frozen=True, kw_only=True)

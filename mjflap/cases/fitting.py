@@ -21,8 +21,14 @@ import numpy as np
 
 from mjflap.cases.case import Case
 from mjflap.core.coefficients import CoefficientSet, shape_scales
+from mjflap.core.regressors import (
+    FORCE_TERMS,
+    TORQUE_TERMS,
+    StripWeights,
+    regressors,
+    torque_matrix,
+)
 from mjflap.errors import InputError, RankDeficiencyError
-from mjflap.core.regressors import FORCE_TERMS, TORQUE_TERMS, StripWeights, regressors, torque_matrix
 
 SAMPLES_PER_CYCLE = 1000
 #: singular values below this fraction of the largest count as zero

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mjflap.cases.fitting import PreparedCase, fit
 from mjflap.core.coefficients import CoefficientSet, bem
 from mjflap.errors import InputError
-from mjflap.cases.fitting import PreparedCase, fit
 
 
 def pcc(a: np.ndarray, b: np.ndarray) -> float:

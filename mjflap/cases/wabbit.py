@@ -73,9 +73,9 @@ from pathlib import Path
 import numpy as np
 
 from mjflap.cases.case import Case, WingRecord
-from mjflap.errors import InputError
 from mjflap.core.kinematics import PERMUTATION
 from mjflap.core.wing import Planform, from_edges
+from mjflap.errors import InputError
 
 #: our wing (x, y, z) -> WABBIT wing (x_w, y_w, z_w) components: v_w = C v_ours.
 OURS_TO_WABBIT_WING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mjflap.errors import InputError
 from mjflap.core.regressors import FORCE_TERMS, TORQUE_TERMS, StripWeights
 from mjflap.core.wing import Planform
+from mjflap.errors import InputError
 
 FORMAT = "mjflap-coefficients"
 FORMAT_VERSION = 1

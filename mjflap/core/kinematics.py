@@ -42,11 +42,11 @@ from dataclasses import dataclass, field, replace
 from functools import cached_property, lru_cache
 from typing import Protocol
 
-import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from mjflap.errors import InputError
+from mjflap.jit import njit
 
 # --------------------------------------------------------------------------
 # eq 2.1 and 2.2
@@ -157,7 +157,7 @@ def angular_acceleration_wing(
     return np.stack([wx, wy, wz], -1)
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _eq21_sample(csp, ssp, angles, rates, accs, n, rot, omega, domega):
     """One sample of :func:`_eq21_state`: T_w-g into rot (3, 3), wing-frame angular
     velocity and acceleration into omega, domega (3,), from column n of the
@@ -167,7 +167,7 @@ def _eq21_sample(csp, ssp, angles, rates, accs, n, rot, omega, domega):
                     math.cos(angles[2, n]), rates, accs, n, rot, omega, domega)
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _eq21_sample_sc(csp, ssp, sp, cp, st, ct, sa, ca, rates, accs, n, rot, omega, domega):
     """:func:`_eq21_sample` given the sines and cosines of phi, theta, alpha."""
     m10 = cp * ca + sp * st * sa
@@ -193,7 +193,7 @@ def _eq21_sample_sc(csp, ssp, sp, cp, st, ct, sa, ca, rates, accs, n, rot, omega
     domega[2] = dda - ddp * st - dp * dt * ct
 
 
-@numba.njit(cache=True)
+@njit()
 def _eq21_state(theta_sp, angles, rates, accs, rot, omega, domega):
     """Compiled twin of rotation_wing_to_global, angular_velocity_wing and
     angular_acceleration_wing for (3, N) angle/rate/acceleration rows (tested equal)."""

@@ -78,8 +78,8 @@ from importlib import resources
 
 import numpy as np
 
-from mjflap.errors import InputError
 from mjflap.core.wing import Planform, hawkmoth_planform
+from mjflap.errors import InputError
 
 __all__ = [
     "KNOWN_PLANFORMS",

@@ -45,11 +45,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from mjflap.core.kinematics import _eq21_sample_sc
 from mjflap.core.wing import Planform
+from mjflap.jit import njit
 
 FORCE_TERMS = ("tc1", "tc2", "td1", "td2", "rc", "am1", "am2", "am3", "rd")
 TORQUE_TERMS = tuple(f"tt_{n}" for n in FORCE_TERMS) + tuple(f"rt_{n}" for n in FORCE_TERMS)
@@ -91,7 +91,7 @@ class StripWeights:
         )
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _translational(ux: float, uy: float, out: np.ndarray, scale: float) -> None:
     """Add scale * (tc1, tc2, td1, td2) vectors of velocity (ux, uy) to out[2, 4]."""
     speed2 = ux * ux + uy * uy
@@ -116,7 +116,7 @@ def _translational(ux: float, uy: float, out: np.ndarray, scale: float) -> None:
     out[1, 3] -= scale * sx * uy
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sample_still(omega, domega, dalpha, ddalpha, kf, kt):
     """Lumped eq 2.6 regressors (pivot at rest in still air) into kf, kt (2, 9)."""
     vx, vy = omega[1], -omega[0]
@@ -126,7 +126,7 @@ def _sample_still(omega, domega, dalpha, ddalpha, kf, kt):
     _translational(vx, vy, kf, 1.0)
     kf[0, 4:] = 0.0
     kf[1, 4] = dalpha * math.sqrt(vx * vx + vy * vy)
-    kf[1, 5] = -domega[0] + omega[1] * omega[2]
+    kf[1, 5] = -domega[0] + omega[1] * omega[2]  # test_jit: scaled term
     kf[1, 6] = dalpha * vx
     kf[1, 7] = ddalpha
     kf[1, 8] = dalpha * abs(dalpha)
@@ -135,7 +135,7 @@ def _sample_still(omega, domega, dalpha, ddalpha, kf, kt):
             kt[a, j] = kf[a, j]
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sample_strips(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, kf, kt):
     """Strip-averaged regressors (pivot velocity ``vel`` relative to the air and
     acceleration ``acc``, wing frame) into kf (force) and kt (translational torque).
@@ -203,7 +203,7 @@ def _sample_strips(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, 
     kt[1, 8] = kf[1, 8]
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _sample(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, kf, kt, still):
     """Regressors of one sample: kf (2, 9) force and kt (2, 9) translational-torque
     kernels in the wing frame (x, y rows; z is zero)."""
@@ -213,7 +213,7 @@ def _sample(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, kf, kt,
         _sample_strips(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, kf, kt)
 
 
-@numba.njit(cache=True)
+@njit()
 def _batch(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, still, kf, kt):
     if still:
         for n in range(omega.shape[0]):
@@ -257,7 +257,7 @@ def regressors(
     return kf, kt
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _accumulate(n, rot, omega, kf, kt, fw, tw, lf, ltt, lrt, force_terms, torque_terms,
                 power_terms, force, torque, power, fscale, tscale, pscale):
     """Regressors (kf, kt) x coefficients of sample n: per-term wing-frame force and
@@ -304,7 +304,7 @@ def _accumulate(n, rot, omega, kf, kt, fw, tw, lf, ltt, lrt, force_terms, torque
 # The batch kernels never allocate (scratch arrays come in), so they are compiled
 # without numba's reference counting, which otherwise costs an atomic incref/decref
 # per array view per sample (as in mjflap.sim).
-@numba.njit(cache=True, _nrt=False)
+@njit(_nrt=False)
 def _loads(rot, omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, still, lf, ltt,
            lrt, kf, kt, fw, tw, force_terms, torque_terms, power_terms, force, torque, power):
     """Fused regressors x coefficients for N samples: per-term loads (N, 5, 3)
@@ -320,7 +320,7 @@ def _loads(rot, omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, sti
                     torque_terms, power_terms, force, torque, power, _ONES3, _ONES3, 1.0)
 
 
-@numba.njit(cache=True, _nrt=False)
+@njit(_nrt=False)
 def _loads_eq21(theta_sp, sin, cos, rates, accs, lf, ltt, lrt, kf, kt, fw, tw, rot, omega,
                 domega, fscale, tscale, pscale, force_terms, torque_terms, power_terms, force,
                 torque, power):

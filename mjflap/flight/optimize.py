@@ -54,10 +54,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
+from mjflap.constants import GRAVITY, PAPER_MOTH_MASS
 from mjflap.core.aero import evaluate_state
 from mjflap.core.coefficients import CoefficientSet
-from mjflap.errors import InputError
 from mjflap.core.kinematics import TABLE2, KinematicState, WingKinematics, eq41_kinematics
+from mjflap.errors import InputError
 
 PARAMETER_NAMES = ("a_p", "a_f0", "a_f1", "a_f2", "a_f3", "b_f1", "b_f2", "b_f3", "f")
 _DEG = math.pi / 180.0
@@ -69,8 +70,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "f": (1.0, 100.0),
 }
 #: the paper's insect mass, 1579 mg (Willmott & Ellington 1997) [kg]
-PAPER_MASS = 1.579e-3
-GRAVITY = 9.81
+#: the paper's moth (section 4), from mjflap.constants
+PAPER_MASS = PAPER_MOTH_MASS
 #: constraint 2: |<F_Y>| / W below this
 HORIZONTAL_LIMIT = 0.10
 #: constraint 3: 2 a_p at most 120 deg [rad]

@@ -74,14 +74,14 @@ import mujoco
 import numpy as np
 
 from mjflap.core.coefficients import CoefficientSet
-from mjflap.errors import InputError, SimulationError
 from mjflap.core.kinematics import HoverParameters, hover_kinematics, rot_x, rot_y, rot_z
+from mjflap.errors import InputError, SimulationError
 from mjflap.sim.model import M_MAP, ROOT_JOINT, load_model
 from mjflap.sim.simulation import Simulation
 
 if TYPE_CHECKING:
-    from mjflap.sim.model import Morphology
     from mjflap.flight.trim import TrimResult
+    from mjflap.sim.model import Morphology
 
 __all__ = ["LATERAL", "LONGITUDINAL", "STATES", "TOLERANCES", "Flight", "FloquetResult",
            "OrbitStart", "PeriodicTrim", "floquet", "fly", "parse_perturbation",

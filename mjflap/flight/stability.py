@@ -68,8 +68,8 @@ import numpy as np
 
 from mjflap.core.aero import PAPER_MIRROR, evaluate
 from mjflap.core.coefficients import CoefficientSet
-from mjflap.errors import InputError
 from mjflap.core.kinematics import HoverParameters
+from mjflap.errors import InputError
 from mjflap.flight.trim import (
     GRAVITY,
     BodyGeometry,

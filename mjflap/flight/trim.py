@@ -62,9 +62,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import least_squares
 
+from mjflap.constants import GRAVITY
 from mjflap.core.aero import PAPER_MIRROR, evaluate_state
 from mjflap.core.coefficients import CoefficientSet
-from mjflap.errors import InputError
 from mjflap.core.kinematics import (
     HAWKMOTH_HOVER,
     HoverParameters,
@@ -73,12 +73,11 @@ from mjflap.core.kinematics import (
     rot_x,
     rot_y,
 )
+from mjflap.errors import InputError
 
 if TYPE_CHECKING:
     from mjflap.sim.model import Morphology
 
-#: gravitational acceleration [m/s^2]; the value of the MuJoCo model (build_spec)
-GRAVITY = 9.81
 #: convergence tolerances: force components relative to the weight, moments [N m]
 FORCE_TOLERANCE_REL = 1e-6
 MOMENT_TOLERANCE = 1e-9

@@ -99,12 +99,13 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
-from numba import njit, types
+from numba import types
 from numba.extending import intrinsic
 
 from mjflap._version import __version__
-from mjflap.errors import InputError
 from mjflap.core.kinematics import FourierSeries, PeriodicSpline, WingKinematics
+from mjflap.errors import InputError
+from mjflap.jit import njit
 from mjflap.sim.model import (
     FEEDFORWARD_ACTUATORS,
     POSITION_ACTUATORS,
@@ -504,7 +505,7 @@ def _mj_kinematics_address() -> int:
     return 0 if isinstance(address, str) else address
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _put(out, p, value, nbytes):  # pragma: no cover - compiled
     """Little-endian unsigned integer into out[p:p + nbytes]."""
     v = np.uint64(value)
@@ -512,7 +513,7 @@ def _put(out, p, value, nbytes):  # pragma: no cover - compiled
         out[p + b] = np.uint8((v >> np.uint64(8 * b)) & np.uint64(0xFF))
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _put_int(out, p, v):  # pragma: no cover - compiled
     """Non-negative integer, right-aligned in _INT_W characters (JSON whitespace)."""
     v = max(int(v), 0)
@@ -521,7 +522,7 @@ def _put_int(out, p, v):  # pragma: no cover - compiled
         v //= 10
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _put_float(out, p, x):  # pragma: no cover - compiled
     """``x`` as a JSON number in _FLOAT_W characters: ' -1.23456789e-005'
     style (9 significant digits, space padded); non-finite values as 0."""
@@ -572,7 +573,7 @@ def _st64(typingctx, out, p, bits):  # pragma: no cover - compiled
     return sig, codegen
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _put_header(out, p, cid, seq, t, size):  # pragma: no cover - compiled
     """Message record header (opcode, length, channel, sequence, log and
     publish time) at out[p:p + 31] by overlapping 8-byte stores, in order."""
@@ -583,7 +584,7 @@ def _put_header(out, p, cid, seq, t, size):  # pragma: no cover - compiled
     _st64(out, p + 23, t)
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _fill(out, p, tmpl, slots, meta, which, vals):  # pragma: no cover - compiled
     """Template ``which`` (meta: start, length, first slot, slots) into out[p:],
     its number slots (offset, kind 0 float / 1 int) filled with ``vals``;
@@ -599,7 +600,7 @@ def _fill(out, p, tmpl, slots, meta, which, vals):  # pragma: no cover - compile
     return n
 
 
-@njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl, slots,
                   meta, kin, kq, kxpos, kxquat, kxipos, pre, fscale, out, idx_t, idx_o,
                   idx_n):  # pragma: no cover - compiled

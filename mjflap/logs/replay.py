@@ -27,7 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from mjflap.errors import InputError
-from mjflap.logs.flightlog import CDR_HEADER, PROFILE, FlightMetadata, kinematics_from_dict, parse_ros2msg
+from mjflap.logs.flightlog import (
+    CDR_HEADER,
+    PROFILE,
+    FlightMetadata,
+    kinematics_from_dict,
+    parse_ros2msg,
+)
 
 __all__ = ["FlightRecord", "LogReport", "export", "plot", "read_log", "render", "verify",
            "write_png"]

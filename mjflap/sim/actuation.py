@@ -32,10 +32,10 @@ import math
 
 import mujoco
 import numpy as np
-from numba import njit
 
-from mjflap.errors import InputError
 from mjflap.core.kinematics import FourierSeries, WingKinematics
+from mjflap.errors import InputError
+from mjflap.jit import njit
 from mjflap.sim.model import (
     FEEDFORWARD_ACTUATORS,
     HOVER_KEY,
@@ -62,7 +62,7 @@ FEEDFORWARD_TOLERANCE = 1e-5
 _TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit()
 def _evaluate(t, freq, c0, coef, out, same):  # pragma: no cover - compiled
     """Reference angles, rates and feedforward at time t.
 
@@ -113,7 +113,7 @@ def _evaluate(t, freq, c0, coef, out, same):  # pragma: no cover - compiled
                 out[r, 3 + j] = out[r, j]
 
 
-@njit(cache=True)
+@njit()
 def _apply(ctrl, t, freq, c0, coef, out, act, same):  # pragma: no cover - compiled
     """:func:`_evaluate` and scatter into ``ctrl`` by ``act`` (3, 6) actuator ids."""
     _evaluate(t, freq, c0, coef, out, same)

@@ -69,9 +69,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjflap.errors import InputError
+from mjflap.constants import AIR_DENSITY, AIR_VISCOSITY, GRAVITY, PAPER_MOTH_MASS
 from mjflap.core.kinematics import WingKinematics, hover_kinematics, rot_x, rot_y
 from mjflap.core.wing import Planform, beta_chord, hawkmoth_planform
+from mjflap.errors import InputError
 
 # --------------------------------------------------------------------------
 # Names
@@ -216,7 +217,7 @@ class Morphology:
 
 #: Manduca sexta body mass 1.579 g (Willmott & Ellington 1997a; the mass used
 #: by Nakata et al. 2015, section 4) [kg].
-HAWKMOTH_BODY_MASS = 1.579e-3
+HAWKMOTH_BODY_MASS = PAPER_MOTH_MASS
 #: Mass of one wing pair (fore + hindwing of one side) as a fraction of body
 #: mass. APPROXIMATE: the wings of Manduca make up a few per cent of body mass
 #: (Willmott & Ellington 1997b, morphology); the exact table value could not be
@@ -437,11 +438,11 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
     spec.compiler.autolimits = True
     spec.option.timestep = morph.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.gravity = [0.0, 0.0, -GRAVITY]
     spec.option.density = 0.0  # MuJoCo fluid model off: mjflap supplies aerodynamics
     spec.option.viscosity = 0.0
-    spec.add_numeric(name=AIR_DENSITY_NUMERIC, data=[1.225])  # ISA sea level [kg/m^3]
-    spec.add_numeric(name=AIR_VISCOSITY_NUMERIC, data=[1.8e-5])  # air ~18 C [Pa s]
+    spec.add_numeric(name=AIR_DENSITY_NUMERIC, data=[AIR_DENSITY])
+    spec.add_numeric(name=AIR_VISCOSITY_NUMERIC, data=[AIR_VISCOSITY])
 
     # ---- defaults --------------------------------------------------------
     main = spec.add_default(morph.name, spec.default)
@@ -649,9 +650,10 @@ def check_model(model: mujoco.MjModel, *, free: bool | None = None) -> None:
 
 def air_properties(model: mujoco.MjModel) -> tuple[float, float]:
     """(density [kg/m^3], dynamic viscosity [Pa s]) stored in the model's custom
-    numerics; falls back to 1.225 and 1.8e-5 when absent."""
+    numerics; falls back to :data:`mjflap.constants.AIR_DENSITY` and
+    :data:`~mjflap.constants.AIR_VISCOSITY` when absent."""
     def numeric(name: str, default: float) -> float:
         nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
         return float(model.numeric_data[model.numeric_adr[nid]]) if nid >= 0 else default
 
-    return numeric(AIR_DENSITY_NUMERIC, 1.225), numeric(AIR_VISCOSITY_NUMERIC, 1.8e-5)
+    return numeric(AIR_DENSITY_NUMERIC, AIR_DENSITY), numeric(AIR_VISCOSITY_NUMERIC, AIR_VISCOSITY)

@@ -89,14 +89,16 @@ from pathlib import Path
 import llvmlite.ir as ir
 import mujoco
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.extending import intrinsic
 
 from mjflap.core import aero
-from mjflap.sim.actuation import Actuation
 from mjflap.core.coefficients import CoefficientSet
-from mjflap.errors import InputError, SimulationError
 from mjflap.core.kinematics import WingKinematics
+from mjflap.core.regressors import GROUP_NAMES, StripWeights, _sample
+from mjflap.errors import InputError, SimulationError
+from mjflap.jit import njit
+from mjflap.sim.actuation import Actuation
 from mjflap.sim.model import (
     HOVER_KEY,
     JOINT_KINDS,
@@ -110,7 +112,6 @@ from mjflap.sim.model import (
     air_properties,
     check_model,
 )
-from mjflap.core.regressors import GROUP_NAMES, StripWeights, _sample
 
 __all__ = ["AeroInjector", "STRIPS", "Simulation", "StepRecord", "Trajectory",
            "load_simulation", "load_trajectory", "reference_loads"]
@@ -163,12 +164,12 @@ W_OUT, W_ACT, W_KF, W_KT, W_VEC, W_FW, W_TW, W_QV, W_QA, W_ROWS = (0, 2, 5, 7, 9
                                                                     24, 25)
 
 
-@njit(cache=True)
+@njit()
 def _cross_into(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _actuate(t, buf, ip, fp, aout):  # pragma: no cover - compiled
     """:func:`mjflap.sim.actuation._apply` on the series packed in ``fp``, the
     controls scattered into ``buf`` (ctrl): the same operations in the same
@@ -222,7 +223,7 @@ def _actuate(t, buf, ip, fp, aout):  # pragma: no cover - compiled
             buf[oc + ip[I_AIDX + 6 * r + i]] = aout[r, i]
 
 
-@njit(cache=True, _nrt=False)
+@njit(_nrt=False)
 def _step_kernel(t, k, buf, warn, ip, fp, ws, rec):  # pragma: no cover - compiled
     """One step's controls, aerodynamic loads and injection; returns a status.
 
@@ -475,7 +476,7 @@ def call_void_pp(typingctx, fn, a, b):  # pragma: no cover - compiled
     return sig, codegen
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(nogil=True, _nrt=False)
 def _run_steps(fns, mptr, dptr, t, k, n, buf, warn, ip, fp, ws, rec):  # pragma: no cover
     """``n`` whole steps (mj_step1, :func:`_step_kernel`, mj_step2) in compiled
     code, MuJoCo called through its C API (``fns``: addresses of mj_step1,
@@ -1253,8 +1254,8 @@ def load_simulation(model_path: str | Path | None = None, kinematics: str | Wing
     the model's air density)."""
     from mjflap.core import coefficients
     from mjflap.core.kinematics import preset
-    from mjflap.sim.model import load_model
     from mjflap.core.wing import hawkmoth_planform
+    from mjflap.sim.model import load_model
 
     model = held_model(model_path) if fixed_body else load_model(model_path)
     check_model(model)
