@@ -106,6 +106,7 @@ from mjflap._version import __version__
 from mjflap.core.kinematics import FourierSeries, PeriodicSpline, WingKinematics
 from mjflap.errors import InputError
 from mjflap.jit import njit
+from mjflap.sim.libmujoco import call_void_pp, mujoco_function_address
 from mjflap.sim.model import (
     FEEDFORWARD_ACTUATORS,
     POSITION_ACTUATORS,
@@ -115,7 +116,6 @@ from mjflap.sim.model import (
     WING_BODIES,
     WING_JOINTS,
 )
-from mjflap.sim.simulation import call_void_pp, mujoco_function_address
 
 try:  # zstandard comes with mcap (its dependency); fall back to no compression
     import zstandard

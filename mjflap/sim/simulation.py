@@ -86,11 +86,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import llvmlite.ir as ir
 import mujoco
 import numpy as np
-from numba import types
-from numba.extending import intrinsic
 
 from mjflap.core import aero
 from mjflap.core.coefficients import CoefficientSet
@@ -99,6 +96,7 @@ from mjflap.core.regressors import GROUP_NAMES, StripWeights, _sample
 from mjflap.errors import InputError, SimulationError
 from mjflap.jit import njit
 from mjflap.sim.actuation import Actuation
+from mjflap.sim.libmujoco import CALLBACKS, call_void_pp, step_functions
 from mjflap.sim.model import (
     HOVER_KEY,
     JOINT_KINDS,
@@ -455,25 +453,6 @@ def _step_kernel(t, k, buf, warn, ip, fp, ws, rec):  # pragma: no cover - compil
         for i in range(ip[I_NU]):  # the controls this step applies
             row[n + i] = buf[oc + i]
     return ST_OK
-
-
-@intrinsic
-def call_void_pp(typingctx, fn, a, b):  # pragma: no cover - compiled
-    """Call the C function at address ``fn`` as ``void fn(void*, void*)`` with
-    the addresses ``a``, ``b`` (MuJoCo's ``mj_step1(const mjModel*, mjData*)``).
-    An intrinsic instead of a ctypes object so that no address is baked into
-    the compiled code, which keeps ``cache=True`` valid across processes."""
-    sig = types.void(types.intp, types.intp, types.intp)
-
-    def codegen(context, builder, signature, args):
-        f, pa, pb = args
-        vp = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
-        builder.call(builder.inttoptr(f, fnty.as_pointer()),
-                     [builder.inttoptr(pa, vp), builder.inttoptr(pb, vp)])
-        return context.get_dummy_value()
-
-    return sig, codegen
 
 
 @njit(nogil=True, _nrt=False)
@@ -1083,10 +1062,10 @@ class Simulation:
             return "chunked stepping switched off (sim.chunked = False)"
         if not self.actuation.fast:
             return "kinematics are not Fourier series (actuation evaluated in Python)"
-        api = _c_api()
+        api = step_functions()
         if isinstance(api, str):
             return api
-        for name in _CALLBACKS:
+        for name in CALLBACKS:
             if getattr(mujoco, "get_" + name)() is not None:
                 return f"a MuJoCo callback {name} is installed"
         for ob in self.observers:
@@ -1125,7 +1104,7 @@ class Simulation:
                 if progress:
                     progress(done / n)
             return
-        fns = _c_api()
+        fns = step_functions()
         inj = self.injector
         mptr, dptr = self.model._address, self.data._address
         buf, warn, ip, fp, ws, rec = inj._buf, inj._warn, inj._ip, inj._fp, inj._ws, self._rec
@@ -1265,76 +1244,6 @@ def load_simulation(model_path: str | Path | None = None, kinematics: str | Wing
           if isinstance(aero, str) else aero)
     return Simulation(model, kin, cs, wind=wind, fixed_body=fixed_body or None,
                       observers=observers, record_every=record_every)
-
-
-_CALLBACKS = ("mjcb_control", "mjcb_passive", "mjcb_act_bias", "mjcb_act_dyn", "mjcb_act_gain",
-              "mjcb_contactfilter", "mjcb_sensor", "mjcb_time")
-_API: np.ndarray | str | None = None
-_LIB: ctypes.CDLL | str | None = None
-
-
-def mujoco_library() -> ctypes.CDLL | str:
-    """The libmujoco that the ``mujoco`` bindings have loaded, as a ctypes
-    library, or why it is unavailable.
-
-    The library is looked up among the process's loaded objects (Linux:
-    /proc/self/maps; else next to the package) and opened with RTLD_NOLOAD, so
-    it is the already-loaded instance (dlopen of a loaded path returns its
-    handle; a second copy would have its own globals); the version it reports
-    must equal the bindings'."""
-    global _LIB
-    if _LIB is not None:
-        return _LIB
-    import glob
-    import os
-
-    try:
-        pkg = os.path.dirname(mujoco.__file__)
-        paths = []
-        try:
-            with open("/proc/self/maps") as f:
-                paths = sorted({ln.split(None, 5)[5].strip() for ln in f
-                                if "libmujoco" in ln and len(ln.split(None, 5)) == 6})
-        except OSError:
-            pass
-        paths = paths or sorted(glob.glob(os.path.join(pkg, "libmujoco*"))
-                                + glob.glob(os.path.join(pkg, "mujoco*.dll")))
-        if not paths:
-            _LIB = "libmujoco not found next to the mujoco package"
-            return _LIB
-        mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_LOCAL", 0)
-        lib = ctypes.CDLL(paths[0], mode=mode)
-        lib.mj_version.restype = ctypes.c_int
-        if lib.mj_version() != mujoco.mj_version():
-            _LIB = (f"{paths[0]} reports version {lib.mj_version()}, the bindings "
-                    f"{mujoco.mj_version()}")
-            return _LIB
-        _LIB = lib
-    except (OSError, AttributeError, ValueError, TypeError) as e:
-        _LIB = f"MuJoCo C API not reachable through ctypes ({type(e).__name__}: {e})"
-    return _LIB
-
-
-def mujoco_function_address(name: str) -> int | str:
-    """Address of the C function ``name`` in :func:`mujoco_library`, or why not."""
-    lib = mujoco_library()
-    if isinstance(lib, str):
-        return lib
-    try:
-        return int(ctypes.cast(getattr(lib, name), ctypes.c_void_p).value)
-    except (AttributeError, TypeError) as e:
-        return f"{name} not found in libmujoco ({type(e).__name__}: {e})"
-
-
-def _c_api() -> np.ndarray | str:
-    """Addresses of ``mj_step1`` and ``mj_step2`` (int64 (2,)) in the loaded
-    libmujoco (:func:`mujoco_library`), or why they are unavailable."""
-    global _API
-    if _API is None:
-        fns = [mujoco_function_address(n) for n in ("mj_step1", "mj_step2")]
-        bad = [f for f in fns if isinstance(f, str)]
-        _API = bad[0] if bad else np.array(fns, dtype=np.int64)
-    return _API
 
 
 def wall_clock() -> float:

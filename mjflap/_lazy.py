@@ -1,0 +1,43 @@
+"""Curated, lazily imported public names of a package (PEP 562).
+
+``import mjflap`` (or one of its layer subpackages) stays cheap: a name listed
+in the package's ``__all__`` is imported from its module on first access, so
+``mjflap.Simulation`` works while ``import mjflap.core`` never loads MuJoCo.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from typing import Any
+
+
+def exports(package: str, names: Mapping[str, str]
+            ) -> tuple[list[str], Callable[[str], Any], Callable[[], list[str]]]:
+    """``__all__``, ``__getattr__`` and ``__dir__`` for a package.
+
+    Parameters
+    ----------
+    package : str
+        The package's ``__name__`` (used in the AttributeError message).
+    names : Mapping[str, str]
+        Public name -> dotted module that defines it.
+
+    Returns
+    -------
+    tuple
+        (sorted ``__all__``, module ``__getattr__``, module ``__dir__``).
+    """
+    table = dict(names)
+
+    def __getattr__(name: str) -> Any:
+        try:
+            module = table[name]
+        except KeyError:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}") from None
+        return getattr(importlib.import_module(module), name)
+
+    def __dir__() -> list[str]:
+        return sorted(table)
+
+    return sorted(table), __getattr__, __dir__
