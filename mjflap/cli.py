@@ -336,7 +336,7 @@ def flight_log(args: argparse.Namespace, sim):
     if not getattr(args, "log", None):
         return contextlib.nullcontext(None)
     from mjflap.errors import InputError
-    from mjflap.logs.flightlog import FlightLog
+    from mjflap.logs import FlightLog
 
     if args.log_every < 1:
         raise InputError(f"--log-every must be >= 1, got {args.log_every!r}")

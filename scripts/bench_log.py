@@ -25,7 +25,7 @@ import os
 import tempfile
 import time
 
-from mjflap.logs.flightlog import FlightLog
+from mjflap.logs import FlightLog
 from mjflap.sim.simulation import load_simulation
 
 CONFIGS = {

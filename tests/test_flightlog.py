@@ -1,5 +1,5 @@
-"""MCAP flight logs: written by mjflap.logs.flightlog, read by the mcap library's own
-readers and by the TypeScript @mcap/core reader (tests/js)."""
+"""MCAP flight logs: written by mjflap.logs (writer, encoder, MCAP records), read by
+the mcap library's own readers and by the TypeScript @mcap/core reader (tests/js)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from mcap.reader import NonSeekingReader, make_reader
 from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import preset
 from mjflap.errors import InputError
-from mjflap.logs.flightlog import (
+from mjflap.logs import (
     AERO_FIELDS,
     FlightLog,
     kinematics_from_dict,
@@ -29,10 +29,15 @@ NUMERIC = ["/mjflap/state", "/mjflap/wings", "/mjflap/aero/right", "/mjflap/aero
            "/mjflap/power", "/mjflap/body"]
 
 
+def observe(sim, log) -> None:
+    """Attach the log to the simulation (to become ``sim.add_observer(log)``)."""
+    sim.observers = (log,)
+
+
 def fly(path: Path, wingbeats: float = 1.5, **kw):
     sim = load_simulation()
     with FlightLog(path, sim, **kw) as log:
-        sim.observers = (log,)
+        observe(sim, log)
         traj = sim.run(wingbeats)
     return sim, traj, log
 
@@ -121,7 +126,7 @@ def test_exception_inside_with_still_finishes_the_file(tmp_path):
     sim = load_simulation()
     path = tmp_path / "crash.mcap"
     with pytest.raises(RuntimeError), FlightLog(path, sim) as log:
-        sim.observers = (log,)
+        observe(sim, log)
         sim.run(0.6)
         raise RuntimeError("boom")
     with open(path, "rb") as f:
@@ -182,7 +187,7 @@ def test_chunked_logging_equals_per_step_observer_logging(tmp_path, kw):
         sim.chunked = chunked
         path = tmp_path / f"{chunked}.mcap"
         with FlightLog(path, sim, **kw) as log:
-            sim.observers = (log,)
+            observe(sim, log)
             assert (sim.fast_path() == "") == chunked
             traj = sim.run(1.7)
         recs.append(replay.read_log(path))
@@ -256,3 +261,4 @@ def test_foxglove_frames_match_mujoco_kinematics(flight):
         mujoco.mju_rotVecQuat(rel, d.xpos[m.body("wing_right").id] - p,
                               np.array([q[0], -q[1], -q[2], -q[3]]))
         np.testing.assert_allclose([w["translation"][a] for a in "xyz"], rel, atol=1e-10)
+

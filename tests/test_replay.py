@@ -16,11 +16,16 @@ import pytest
 
 from mjflap.cli import main
 from mjflap.errors import InputError
-from mjflap.logs import replay
-from mjflap.logs.flightlog import FlightLog
+from mjflap.logs import FlightLog, replay
+from mjflap.logs.scene import write_png
 from mjflap.sim.simulation import load_simulation
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def observe(sim, log) -> None:
+    """Attach the log to the simulation (to become ``sim.add_observer(log)``)."""
+    sim.observers = (log,)
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +33,7 @@ def log_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("replay") / "flight.mcap"
     sim = load_simulation()
     with FlightLog(path, sim) as log:
-        sim.observers = (log,)
+        observe(sim, log)
         sim.run(1.5)
     return path
 
@@ -69,7 +74,7 @@ def test_export_csv_npz_and_plot(log_path, tmp_path):
 
 FLY_SCRIPT = """
 import sys
-from mjflap.logs.flightlog import FlightLog
+from mjflap.logs import FlightLog
 from mjflap.sim.simulation import load_simulation
 sim = load_simulation()
 with FlightLog(sys.argv[1], sim) as log:
@@ -144,7 +149,7 @@ def test_garbage_and_corruption_give_clear_errors(log_path, tmp_path):
     no_crc_log = tmp_path / "nocrc.mcap"
     sim = load_simulation()
     with FlightLog(no_crc_log, sim, crc=False) as log:
-        sim.observers = (log,)
+        observe(sim, log)
         sim.run(1.5)
     for src, detected in ((log_path, True), (no_crc_log, False)):
         data = bytearray(src.read_bytes())
@@ -200,7 +205,7 @@ def test_write_png_round_trips_through_zlib(tmp_path):
     import zlib
 
     img = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
-    replay.write_png(tmp_path / "a.png", img)
+    write_png(tmp_path / "a.png", img)
     b = (tmp_path / "a.png").read_bytes()
     n = struct.unpack(">I", b[33:37])[0]
     raw = zlib.decompress(b[41:41 + n])

@@ -1,1 +1,72 @@
-"""placeholder"""
+"""Flight logs: a simulated flight written to MCAP as it runs, read back, verified, viewed.
+
+    from mjflap.logs import FlightLog, read_log, verify
+    from mjflap.sim import load_simulation
+
+    sim = load_simulation()
+    with FlightLog("flight.mcap", sim) as log:
+        sim.add_observer(log)
+        sim.run(20)                              # wingbeats
+    print(verify(read_log("flight.mcap"))["identical"])   # True: bit for bit
+
+The modules, in data-path order:
+
+* :mod:`~mjflap.logs.writer` -- :class:`FlightLog`, a context manager and
+  :class:`~mjflap.sim.Simulation` observer that buffers the logged steps
+  (state at the start of each step, controls, the wings' eq 2.3 loads and
+  their five terms) and hands about one wingbeat at a time to the encoder,
+  in a background thread by default; crash-safe by whole chunks.
+* :mod:`~mjflap.logs.channels` -- the numeric channels (:class:`ChannelSpec`,
+  ``ros2msg`` schemas of float64 fields, bit-exact ``cdr`` messages) and the
+  row layout they are gathered from.
+* :mod:`~mjflap.logs.encoder` -- one compiled, GIL-free call per chunk: the
+  CDR messages, the Foxglove JSON from fixed-width templates, body poses by
+  ``mj_kinematics`` (through :mod:`mjflap.sim.libmujoco`) and the message
+  indexes. :mod:`~mjflap.logs.mcapfile` -- :class:`McapWriter`, the MCAP
+  records around the chunks (header, schemas, channels, attachments,
+  summary, footer).
+* :mod:`~mjflap.logs.foxglove` -- the Foxglove JSON schemas, ``/tf`` frame
+  transforms (world -> thorax -> wings), force arrows and the model's scene
+  entities.
+* :mod:`~mjflap.logs.metadata` -- :class:`FlightMetadata`: model XML and
+  binary, kinematics (:func:`kinematics_to_dict`), coefficients, wind, flags,
+  initial state, versions: what a replay needs to rebuild the run.
+* :mod:`~mjflap.logs.replay` -- :func:`read_log` (recovers damaged files,
+  :class:`LogReport`), :func:`verify` (re-simulates bit for bit),
+  :func:`export`, :func:`plot`, :func:`render` (with :mod:`~mjflap.logs.scene`)
+  and :func:`summary`; ``mjflap replay`` on the command line.
+
+Units are SI throughout (m, rad, s, N, W); forces and positions are in the
+MuJoCo world frame (x forward, y left, z up).
+"""
+
+from mjflap._lazy import exports
+
+__all__, __getattr__, __dir__ = exports(__name__, {
+    # writing
+    "FlightLog": "mjflap.logs.writer",
+    "DEFAULT_SCENE_RATE": "mjflap.logs.writer",
+    "ChannelSpec": "mjflap.logs.channels",
+    "numeric_channels": "mjflap.logs.channels",
+    "parse_ros2msg": "mjflap.logs.channels",
+    "AERO_FIELDS": "mjflap.logs.channels",
+    "AERO_TERMS": "mjflap.logs.channels",
+    "McapWriter": "mjflap.logs.mcapfile",
+    "PROFILE": "mjflap.logs.mcapfile",
+    "model_scene_entities": "mjflap.logs.foxglove",
+    # metadata
+    "FlightMetadata": "mjflap.logs.metadata",
+    "kinematics_to_dict": "mjflap.logs.metadata",
+    "kinematics_from_dict": "mjflap.logs.metadata",
+    "logged_model": "mjflap.logs.metadata",
+    # reading back
+    "read_log": "mjflap.logs.replay",
+    "FlightRecord": "mjflap.logs.replay",
+    "LogReport": "mjflap.logs.replay",
+    "verify": "mjflap.logs.replay",
+    "rebuild_simulation": "mjflap.logs.replay",
+    "export": "mjflap.logs.replay",
+    "plot": "mjflap.logs.replay",
+    "render": "mjflap.logs.replay",
+    "summary": "mjflap.logs.replay",
+})

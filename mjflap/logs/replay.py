@@ -1,5 +1,10 @@
 """Reading mjflap flight logs back: recovery, verification, export, plots, video.
 
+    from mjflap.logs import read_log, verify
+
+    rec = read_log("flight.mcap")            # FlightRecord
+    print(rec.report.complete, verify(rec)["identical"])
+
 :func:`read_log` scans the file record by record with the ``mcap`` library's
 :class:`mcap.stream_reader.StreamReader` (CRCs checked), so a log whose writer
 was killed (no data end, summary or footer) still yields every message up to its
@@ -20,29 +25,53 @@ import os
 import shutil
 import struct
 import subprocess
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from mjflap.errors import InputError
-from mjflap.logs.flightlog import (
-    CDR_HEADER,
-    PROFILE,
+from mjflap.logs.channels import CDR_HEADER, parse_ros2msg
+from mjflap.logs.mcapfile import PROFILE
+from mjflap.logs.metadata import (
+    FORMAT,
     FlightMetadata,
     kinematics_from_dict,
-    parse_ros2msg,
+    logged_model,
+    versions,
 )
+from mjflap.logs.scene import render_model, write_png
 
-__all__ = ["FlightRecord", "LogReport", "export", "plot", "read_log", "render", "verify",
-           "write_png"]
+__all__ = ["FlightRecord", "LogReport", "export", "plot", "read_log", "rebuild_simulation",
+           "render", "summary", "verify"]
 
 
 @dataclass
 class LogReport:
-    """What :func:`read_log` found: complete (footer and summary read), messages
-    per topic, and, for a damaged file, where and why reading stopped."""
+    """What :func:`read_log` found in a file, and for a damaged one what was lost.
+
+    Parameters
+    ----------
+    path : str
+        The file read.
+    size : int
+        Its size [bytes].
+    complete : bool, optional
+        Whether the footer (and so the summary) was read.
+    messages : int, optional
+        Messages recovered.
+    per_topic : dict of str to int, optional
+        Messages recovered per topic.
+    chunks : int, optional
+        Chunks read.
+    bytes_read : int, optional
+        Bytes up to the end of the last complete record (the whole size for
+        a complete file).
+    stopped : str, optional
+        Where and why reading stopped ('' for a complete file).
+    expected_messages : int or None, optional
+        Message count of the file's statistics record, when it was read.
+    """
 
     path: str
     size: int
@@ -56,9 +85,19 @@ class LogReport:
 
     @property
     def lost_bytes(self) -> int:
+        """Bytes after the last complete record (0 for a complete file)."""
         return self.size - self.bytes_read
 
     def as_dict(self) -> dict:
+        """The report, JSON-ready.
+
+        Returns
+        -------
+        dict
+            ``path``, ``size``, ``complete``, ``messages``, ``per_topic``,
+            ``chunks``, ``bytes_recovered``, ``bytes_lost``, ``stopped``,
+            ``expected_messages``.
+        """
         return {"path": self.path, "size": self.size, "complete": self.complete,
                 "messages": self.messages, "per_topic": self.per_topic, "chunks": self.chunks,
                 "bytes_recovered": self.bytes_read, "bytes_lost": self.lost_bytes,
@@ -67,9 +106,27 @@ class LogReport:
 
 @dataclass
 class FlightRecord:
-    """A decoded log: numeric channels as (N, width) float64 tables with field
-    layouts, JSON channels as lists of (log_time ns, dict), attachments,
-    metadata and the :class:`LogReport`."""
+    """A decoded flight log (:func:`read_log`).
+
+    Parameters
+    ----------
+    tables : dict of str to ndarray
+        Numeric channel topic -> (N, width) float64 table, one row per message
+        (units as the channel's schema says: SI, world frame).
+    fields : dict of str to tuple
+        Topic -> ``(name, width, is_array)`` per field
+        (:func:`mjflap.logs.parse_ros2msg`).
+    times : dict of str to ndarray
+        Numeric channel topic -> (N,) uint64 log times [ns].
+    json_messages : dict of str to list
+        JSON channel topic -> ``(log_time [ns], raw JSON bytes)`` per message.
+    attachments : dict of str to bytes
+        Attachment name -> data (``model.xml``, ``simulation.json``, ...).
+    metadata : dict of str to dict
+        Metadata record name -> its string map (``mjflap``, ``initial_state``).
+    report : LogReport
+        What was recovered.
+    """
 
     tables: dict[str, np.ndarray]
     fields: dict[str, tuple[tuple[str, int, bool], ...]]
@@ -80,7 +137,25 @@ class FlightRecord:
     report: LogReport
 
     def column(self, topic: str, name: str) -> np.ndarray:
-        """One field of a numeric channel, (N,) or (N, width)."""
+        """One field of a numeric channel.
+
+        Parameters
+        ----------
+        topic : str
+            Numeric channel, e.g. ``"/mjflap/state"``.
+        name : str
+            Field name, e.g. ``"qpos"``.
+
+        Returns
+        -------
+        ndarray
+            (N,) for a scalar field, (N, width) for an array field.
+
+        Raises
+        ------
+        KeyError
+            No such field.
+        """
         i = 0
         for n, w, arr in self.fields[topic]:
             if n == name:
@@ -90,6 +165,13 @@ class FlightRecord:
         raise KeyError(f"{topic} has no field {name!r}")
 
     def flight_metadata(self) -> FlightMetadata:
+        """The metadata rebuilt from the attachments.
+
+        Returns
+        -------
+        FlightMetadata
+            :meth:`FlightMetadata.from_records` of :attr:`attachments`.
+        """
         return FlightMetadata.from_records(self.attachments)
 
 
@@ -107,13 +189,65 @@ def _decode_cdr(payloads: list[bytes], fields, topic: str) -> np.ndarray:
 
 
 def read_log(path: str | os.PathLike) -> FlightRecord:
-    """Read every message that can be recovered from an mjflap MCAP log."""
+    """Read every message that can be recovered from an mjflap MCAP log.
+
+    The file is scanned record by record with CRCs checked, so a log whose
+    writer was killed still yields every message up to its last complete
+    chunk (:attr:`FlightRecord.report` says what was lost).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The MCAP file.
+
+    Returns
+    -------
+    FlightRecord
+        Tables, JSON messages, attachments, metadata and the report.
+
+    Raises
+    ------
+    InputError
+        No such file, not a readable MCAP file, an unreadable schema or no
+        flight data at all (a one-line reason, never a traceback).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"replay: no file at {str(path)!r}")
+    report = LogReport(path=str(path), size=path.stat().st_size)
+    found = _scan(path, report)
+    if not report.complete and not report.stopped:
+        report.stopped = "file ends without footer (writer did not finish)"
+    tables, fields, times, jsons = _decode_channels(found, report)
+    if not tables and not found.attachments:
+        raise InputError(f"replay: {str(path)!r} holds no mjflap flight data "
+                         f"({report.stopped or 'no channels'})")
+    # a foreign MCAP file stays readable: verify says what is missing
+    return FlightRecord(tables=tables, fields=fields, times=times, json_messages=jsons,
+                        attachments=found.attachments, metadata=found.metadata, report=report)
+
+
+@dataclass
+class _Records:
+    """What :func:`_scan` collected: schemas and channels by id, message
+    payloads and log times per channel id, attachments and metadata by name."""
+
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+    payloads: dict[int, list[bytes]] = field(default_factory=dict)
+    logtimes: dict[int, list[int]] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+
+def _scan(path: Path, report: LogReport) -> _Records:
+    """Every record up to the first damage (CRCs checked); fills ``report``'s
+    chunks, bytes_read, complete, stopped and expected_messages."""
     from mcap.exceptions import McapError
     from mcap.records import (
         Attachment,
         Channel,
         Chunk,
-        DataEnd,
         Footer,
         Message,
         Metadata,
@@ -122,18 +256,9 @@ def read_log(path: str | os.PathLike) -> FlightRecord:
     )
     from mcap.stream_reader import StreamReader, breakup_chunk
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"replay: no file at {str(path)!r}")
-    size = path.stat().st_size
-    report = LogReport(path=str(path), size=size)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    payloads: dict[int, list[bytes]] = {}
-    logtimes: dict[int, list[int]] = {}
-    attachments: dict[str, bytes] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    header_ok = False
+    size = report.size
+    found = _Records()
+    header_ok = footer = False
     with open(path, "rb") as f:
         reader = StreamReader(f, emit_chunks=True, validate_crcs=True,
                               record_size_limit=max(size, 1 << 20))
@@ -147,22 +272,24 @@ def read_log(path: str | os.PathLike) -> FlightRecord:
                     inner = [rec]
                 for r in inner:
                     if isinstance(r, Message):
-                        payloads.setdefault(r.channel_id, []).append(r.data)
-                        logtimes.setdefault(r.channel_id, []).append(r.log_time)
+                        found.payloads.setdefault(r.channel_id, []).append(r.data)
+                        found.logtimes.setdefault(r.channel_id, []).append(r.log_time)
                     elif isinstance(r, Schema):
-                        schemas[r.id] = r
+                        found.schemas[r.id] = r
                     elif isinstance(r, Channel):
-                        channels[r.id] = r
+                        found.channels[r.id] = r
                     elif isinstance(r, Attachment):
-                        attachments[r.name] = r.data
+                        found.attachments[r.name] = r.data
                     elif isinstance(r, Metadata):
-                        metadata[r.name] = dict(r.metadata)
+                        found.metadata[r.name] = dict(r.metadata)
                     elif isinstance(r, Statistics):
                         report.expected_messages = r.message_count
-                    elif isinstance(r, DataEnd | Footer):
-                        pass
-                report.bytes_read = reader._stream.count
-            report.complete = reader._footer is not None
+                    elif isinstance(r, Footer):
+                        footer = True
+                # the reader reads the file record by record: this is the end
+                # of the last complete one
+                report.bytes_read = f.tell()
+            report.complete = footer
             report.bytes_read = size if report.complete else report.bytes_read
         except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError,
                 UnicodeDecodeError, KeyError, IndexError) as e:
@@ -178,15 +305,18 @@ def read_log(path: str | os.PathLike) -> FlightRecord:
                 raise InputError(f"replay: {str(path)!r} is not a readable MCAP file ({why})"
                                  ) from None
             report.stopped = f"reading stopped at byte {report.bytes_read} of {size} ({why})"
-    if not report.complete and not report.stopped:
-        report.stopped = "file ends without footer (writer did not finish)"
+    return found
+
+
+def _decode_channels(found: _Records, report: LogReport) -> tuple[dict, dict, dict, dict]:
+    """(tables, fields, times, json messages) per topic; counts into ``report``."""
     tables, fields, times, jsons = {}, {}, {}, {}
-    for cid, ch in channels.items():
-        data = payloads.get(cid, [])
+    for cid, ch in found.channels.items():
+        data = found.payloads.get(cid, [])
         report.per_topic[ch.topic] = len(data)
         report.messages += len(data)
-        sch = schemas.get(ch.schema_id)
-        t = np.array(logtimes.get(cid, []), np.uint64)
+        sch = found.schemas.get(ch.schema_id)
+        t = np.array(found.logtimes.get(cid, []), np.uint64)
         if ch.message_encoding == "cdr" and sch is not None and sch.encoding == "ros2msg":
             try:
                 flds = parse_ros2msg(sch.data.decode())
@@ -197,13 +327,7 @@ def read_log(path: str | os.PathLike) -> FlightRecord:
             times[ch.topic] = t
         else:
             jsons[ch.topic] = list(zip(t.tolist(), data, strict=True))
-    if not tables and not attachments:
-        raise InputError(f"replay: {str(path)!r} holds no mjflap flight data "
-                         f"({report.stopped or 'no channels'})")
-    if report.complete and metadata.get("mjflap", {}).get("format") != "mjflap-flightlog":
-        pass  # a foreign MCAP file: still readable, verify will say what is missing
-    return FlightRecord(tables=tables, fields=fields, times=times, json_messages=jsons,
-                        attachments=attachments, metadata=metadata, report=report)
+    return tables, fields, times, jsons
 
 
 # --------------------------------------------------------------------------
@@ -211,28 +335,28 @@ def read_log(path: str | os.PathLike) -> FlightRecord:
 # --------------------------------------------------------------------------
 
 
-def logged_model(md: FlightMetadata):
-    """The logged model: the exact binary (model.mjb) when this MuJoCo reads it,
-    else the XML."""
-    import mujoco
-
-    from mjflap.logs.flightlog import model_from_binary
-
-    if md.model_mjb:
-        try:
-            return model_from_binary(md.model_mjb)
-        except Exception:  # noqa: BLE001 - other MuJoCo version: fall back to the XML
-            pass
-    try:
-        return mujoco.MjModel.from_xml_string(md.model_xml)
-    except ValueError as e:
-        raise InputError(f"replay: the logged model.xml does not compile: {e}") from None
-
-
 def rebuild_simulation(rec: FlightRecord):
-    """A :class:`mjflap.sim.Simulation` from the log's attachments, reset to its
-    initial state. Returns (sim, exact) where ``exact`` says whether the reset
-    state equals the logged initial state bit for bit."""
+    """A :class:`mjflap.sim.Simulation` from the log's attachments, in its initial state.
+
+    Parameters
+    ----------
+    rec : FlightRecord
+        A log with ``kinematics.json`` and ``coefficients.json``.
+
+    Returns
+    -------
+    sim : Simulation
+        Model, kinematics, coefficients, wind and flags of the log, set to the
+        logged initial state (integration state and first-step lag primed).
+    exact : bool
+        Whether the simulation's reset state already equalled the logged
+        initial state bit for bit (else it was set from the log).
+
+    Raises
+    ------
+    InputError
+        The log lacks the kinematics or the coefficients.
+    """
     import mujoco
 
     from mjflap.core.coefficients import CoefficientSet
@@ -287,9 +411,25 @@ def _qacc_for_lag(qvel: np.ndarray, lag: np.ndarray, qacc: np.ndarray, dt: float
 def verify(rec: FlightRecord) -> dict:
     """Re-simulate the logged flight and compare it with the log.
 
-    Returns JSON-ready ``messages`` (recovered), ``steps`` (re-simulated and
-    compared), ``max_qpos_deviation``, ``max_qvel_deviation``,
-    ``max_force_deviation`` and ``identical`` (qpos, qvel and loads bit-equal).
+    Parameters
+    ----------
+    rec : FlightRecord
+        The log (possibly recovered from a damaged file).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``messages`` (recovered), ``steps`` (re-simulated),
+        ``compared_rows``, ``max_qpos_deviation``, ``max_qvel_deviation``,
+        ``max_time_deviation`` [s], ``max_force_deviation`` [N] (world frame),
+        ``identical`` (qpos, qvel and forces bit-equal),
+        ``initial_state_reproduced_by_reset``, ``complete_log`` and
+        ``versions_differ`` (software that differs from the writer's).
+
+    Raises
+    ------
+    InputError
+        The log has no ``/mjflap/state`` channel or cannot be rebuilt.
     """
     if "/mjflap/state" not in rec.tables:
         raise InputError("replay --verify: the log has no /mjflap/state channel")
@@ -323,12 +463,10 @@ def verify(rec: FlightRecord) -> dict:
     out["identical"] = bool(identical)
     out["initial_state_reproduced_by_reset"] = bool(exact)
     out["complete_log"] = rec.report.complete
-    versions = {k[8:]: v for k, v in md.items() if k.startswith("version_")}
-    if versions:
-        from mjflap.logs.flightlog import _versions
-
-        here = _versions()
-        out["versions_differ"] = {k: [v, here.get(k)] for k, v in versions.items()
+    logged = {k[8:]: v for k, v in md.items() if k.startswith("version_")}
+    if logged:
+        here = versions()
+        out["versions_differ"] = {k: [v, here.get(k)] for k, v in logged.items()
                                   if k in ("mjflap", "mujoco", "numpy") and here.get(k) != v}
     return out
 
@@ -352,8 +490,27 @@ def _flat_columns(rec: FlightRecord) -> tuple[list[str], np.ndarray]:
 
 
 def export(rec: FlightRecord, path: str | os.PathLike) -> dict:
-    """Write the numeric channels as ``.csv`` (one wide table, full precision)
-    or ``.npz`` (one array per channel plus ``<channel>__fields``)."""
+    """Write the numeric channels as a table file.
+
+    Parameters
+    ----------
+    rec : FlightRecord
+        The log.
+    path : str or os.PathLike
+        ``.csv``: one wide table, columns ``channel.field[i]``, full float
+        precision (repr); ``.npz``: one array per channel plus
+        ``<channel>__fields`` and ``<channel>__log_time_ns``.
+
+    Returns
+    -------
+    dict
+        ``export`` (the path) and ``rows``, ``columns`` (csv) or ``arrays`` (npz).
+
+    Raises
+    ------
+    InputError
+        Another file suffix.
+    """
     path = Path(path)
     if path.suffix == ".csv":
         names, table = _flat_columns(rec)
@@ -376,7 +533,21 @@ def export(rec: FlightRecord, path: str | os.PathLike) -> dict:
 
 
 def plot(rec: FlightRecord, path: str | os.PathLike) -> dict:
-    """Forces, power and body trajectory over time (matplotlib, Agg)."""
+    """Plot forces, power and the body trajectory over time (matplotlib, Agg).
+
+    Parameters
+    ----------
+    rec : FlightRecord
+        The log.
+    path : str or os.PathLike
+        Image file (format from the suffix, e.g. ``.png``).
+
+    Returns
+    -------
+    dict
+        ``plot``: the path. Panels: wing forces [mN] (world frame), aerodynamic
+        power [mW], thorax displacement [mm] against time [s].
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -415,78 +586,39 @@ def plot(rec: FlightRecord, path: str | os.PathLike) -> dict:
 # --------------------------------------------------------------------------
 
 
-def write_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
-    """A minimal PNG writer (8-bit RGB, zlib), so frames need no imaging library."""
-    rgb = np.ascontiguousarray(rgb, np.uint8)
-    h, w, _ = rgb.shape
-    raw = np.concatenate([np.zeros((h, 1), np.uint8), rgb.reshape(h, w * 3)], 1).tobytes()
-
-    def chunk(tag: bytes, data: bytes) -> bytes:
-        return (struct.pack(">I", len(data)) + tag + data
-                + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF))
-
-    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
-    Path(path).write_bytes(png)
-
-
-def _add_scene(spec) -> None:
-    """Light, floor, skybox and haze of models/scene.xml into ``spec`` (render only)."""
-    import mujoco
-
-    vis = spec.visual
-    vis.headlight.diffuse = [0.6, 0.6, 0.6]
-    vis.headlight.ambient = [0.3, 0.3, 0.3]
-    vis.headlight.specular = [0.0, 0.0, 0.0]
-    vis.rgba.haze = [0.15, 0.25, 0.35, 1.0]
-    vis.map.znear = 0.01
-    spec.add_texture(name="mjflap_skybox", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.3, 0.5, 0.7],
-                     rgb2=[0.0, 0.0, 0.0], width=512, height=3072)
-    spec.add_texture(name="mjflap_ground", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, mark=mujoco.mjtMark.mjMARK_EDGE,
-                     rgb1=[0.2, 0.3, 0.4], rgb2=[0.1, 0.2, 0.3], markrgb=[0.8, 0.8, 0.8],
-                     width=300, height=300)
-    mat = spec.add_material(name="mjflap_ground", texuniform=True, texrepeat=[5, 5],
-                            reflectance=0.2)
-    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "mjflap_ground"
-    light = spec.worldbody.add_light(name="mjflap_sun", pos=[0.0, 0.0, 1.5], dir=[0.0, 0.0, -1.0])
-    if hasattr(mujoco, "mjtLightType"):
-        light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
-    else:  # pragma: no cover - MuJoCo < 3.3
-        light.directional = True
-    spec.worldbody.add_geom(name="mjflap_floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
-                            size=[0.0, 0.0, 0.05], material="mjflap_ground",
-                            contype=0, conaffinity=0)
-
-
-def render_model(md: FlightMetadata):
-    """(model, note): the logged model inside a scene (light, floor, skybox),
-    compiled from the logged XML for rendering only -- verification keeps the
-    exact logged model. Falls back to the logged model with a brighter
-    headlight when the XML cannot be extended."""
-    import mujoco
-
-    base = logged_model(md)
-    try:
-        spec = mujoco.MjSpec.from_string(md.model_xml)
-        _add_scene(spec)
-        model = spec.compile()
-        if (model.nq, model.nbody) != (base.nq, base.nbody):
-            raise ValueError("scene model differs from the logged model")
-        return model, "logged model.xml + light, floor, skybox"
-    except Exception as e:  # noqa: BLE001 - render the bare model, lit by the headlight
-        base.vis.headlight.ambient[:] = 0.4
-        base.vis.headlight.diffuse[:] = 0.7
-        return base, f"logged model, headlight only ({type(e).__name__}: {e})"
-
-
 def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = None,
            frame_dt: float = 5e-4, fps: int = 30, width: int = 640, height: int = 480) -> dict:
-    """Render the logged states with :class:`mujoco.Renderer` (headless: set
-    ``MUJOCO_GL=egl`` or ``osmesa`` before MuJoCo is imported), one frame every
-    ``frame_dt`` of simulated time, tracking the thorax. ``video``: mp4 through
-    ffmpeg; ``frames``: a folder of PNGs (also the fallback without ffmpeg)."""
+    """Render the logged states with :class:`mujoco.Renderer`, tracking the thorax.
+
+    Headless: set ``MUJOCO_GL=egl`` or ``osmesa`` before MuJoCo is imported.
+
+    Parameters
+    ----------
+    rec : FlightRecord
+        The log.
+    video : str or None, optional
+        mp4 file, encoded by ffmpeg (without ffmpeg: PNG frames in
+        ``<video>_frames`` instead).
+    frames : str or None, optional
+        Folder for the frames as PNG.
+    frame_dt : float, optional
+        Simulated time between frames [s].
+    fps : int, optional
+        Video frame rate [1/s].
+    width, height : int, optional
+        Image size [pixels].
+
+    Returns
+    -------
+    dict
+        ``frames`` (count), ``frame_dt_s``, ``scene`` (:func:`render_model`'s
+        note) and ``video``, ``frames_dir``, ``note`` where they apply.
+
+    Raises
+    ------
+    InputError
+        No states, no OpenGL context, or ffmpeg failed.
+    """
     import mujoco
 
     md = rec.flight_metadata()
@@ -551,10 +683,24 @@ def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = 
 
 
 def summary(rec: FlightRecord) -> dict:
-    """Channels, counts and the recovery report (the default of ``mjflap replay``)."""
+    """Channels, counts and the recovery report (the default of ``mjflap replay``).
+
+    Parameters
+    ----------
+    rec : FlightRecord
+        The log.
+
+    Returns
+    -------
+    dict
+        JSON-ready :meth:`LogReport.as_dict` plus ``profile_ok``,
+        ``expected_profile``, ``time_span_s`` [s], ``attachments``,
+        ``metadata``, ``integrator``, ``timestep`` [s], ``versions`` and
+        ``kinematics_presets``.
+    """
     md = rec.metadata.get("mjflap", {})
     t = rec.times.get("/mjflap/state", np.zeros(0, np.uint64))
-    return {**rec.report.as_dict(), "profile_ok": md.get("format") == "mjflap-flightlog",
+    return {**rec.report.as_dict(), "profile_ok": md.get("format") == FORMAT,
             "expected_profile": PROFILE,
             "time_span_s": [float(t[0]) * 1e-9, float(t[-1]) * 1e-9] if len(t) else None,
             "attachments": sorted(rec.attachments), "metadata": sorted(rec.metadata),

@@ -1,0 +1,254 @@
+"""The numeric channels of a flight log and the rows they are gathered from.
+
+A flight log (:class:`mjflap.logs.FlightLog`) publishes six numeric channels,
+one message per logged step. Each is a flat list of float64 fields, described
+by a :class:`ChannelSpec`: its ``ros2msg`` schema (``mjflap_msgs/msg/...``,
+``float64 name`` / ``float64[N] name`` lines, parsed back by
+:func:`parse_ros2msg`) and its ``cdr`` message (the 4-byte little-endian CDR
+header, then the fields, 8 bytes each), so every value is stored bit-exactly
+and plots directly in Foxglove:
+
+==========================  =================================================
+``/mjflap/state``           time, qpos, qvel, act, ctrl (full MuJoCo state)
+``/mjflap/wings``           per wing joint: angle and servo target angle [rad]
+``/mjflap/aero/right``      :data:`AERO_FIELDS`: force, torque, power and their
+                            five eq 2.3 terms (tc td rc am rd)
+``/mjflap/aero/left``       the same for the left wing
+``/mjflap/power``           aerodynamic power [W]: total, per wing
+``/mjflap/body``            thorax position [m] and quaternion (w x y z)
+==========================  =================================================
+
+The fields are gathered from *rows*: one float64 row per logged step, laid out
+as the simulation's record buffer (:attr:`mjflap.sim.Simulation.layout`) or,
+without a simulation, as :func:`row_layout`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from mjflap.errors import InputError
+from mjflap.sim.model import SIDES, WING_JOINTS
+
+if TYPE_CHECKING:
+    import mujoco
+
+__all__ = ["AERO_FIELDS", "AERO_TERMS", "BODY_FIELDS", "CDR_HEADER", "SCHEMA_PACKAGE",
+           "ChannelSpec", "layout_key", "numeric_channels", "parse_ros2msg", "row_layout"]
+
+#: CDR little-endian encapsulation header, options 0 (first 4 bytes of a message)
+CDR_HEADER = b"\x00\x01\x00\x00"
+#: ros2msg package of the numeric schemas (``mjflap_msgs/msg/SimState`` ...)
+SCHEMA_PACKAGE = "mjflap_msgs/msg/"
+#: The five terms of eq 2.3, in the order of :data:`mjflap.core.aero.GROUP_NAMES`:
+#: translational circulation, translational drag, rotational circulation,
+#: added mass, rotational drag
+AERO_TERMS = ("tc", "td", "rc", "am", "rd")
+#: /mjflap/body: the thorax position [m] and (w x y z) quaternion, world frame
+BODY_FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz")
+
+
+def _aero_fields() -> tuple[str, ...]:
+    xyz = ("x", "y", "z")
+    names = [f"force_{a}" for a in xyz] + [f"torque_{a}" for a in xyz] + ["power"]
+    for kind in ("force", "torque"):
+        names += [f"{kind}_{t}_{a}" for t in AERO_TERMS for a in xyz]
+    names += [f"power_{t}" for t in AERO_TERMS]
+    return tuple(names)
+
+
+#: The 42 per-wing aerodynamic fields, in buffer order: force (3) [N] and
+#: torque about the pivot (3) [N m], world frame, power [W], then the five
+#: eq 2.3 terms of force (15), torque (15) and power (5).
+AERO_FIELDS = _aero_fields()
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """A numeric channel: float64 fields, each a scalar (width 1) or a fixed array.
+
+    Its ``ros2msg`` schema is given by :meth:`ros2msg`; a message is the 4-byte
+    :data:`CDR_HEADER` and the fields in order, 8 bytes each.
+
+    Parameters
+    ----------
+    topic : str
+        MCAP topic, e.g. ``"/mjflap/state"``.
+    schema_name : str
+        ros2msg schema name, e.g. ``"mjflap_msgs/msg/SimState"``.
+    fields : tuple of (str, int, bool)
+        ``(name, width, is_array)`` per field, in message order; ``is_array``
+        says whether the schema declares ``float64[width]`` (else ``float64``).
+    description : str, optional
+        One line on what the channel holds (frames, units); it goes into the
+        schema text and the channel metadata.
+    """
+
+    topic: str
+    schema_name: str
+    fields: tuple[tuple[str, int, bool], ...]
+    description: str = ""
+
+    @property
+    def width(self) -> int:
+        """Number of float64 values in one message."""
+        return sum(w for _, w, _ in self.fields)
+
+    @property
+    def message_size(self) -> int:
+        """Bytes of one CDR message: header and 8 bytes per value."""
+        return len(CDR_HEADER) + 8 * self.width
+
+    def ros2msg(self) -> str:
+        """The ``ros2msg`` schema text of the channel.
+
+        Returns
+        -------
+        str
+            Two comment lines (name and description, SI units), then one
+            ``float64 name`` or ``float64[N] name`` line per field.
+        """
+        lines = [f"# {self.schema_name}: {self.description}", "# units: SI (m, rad, s, N, W)"]
+        for name, w, arr in self.fields:
+            lines.append(f"float64[{w}] {name}" if arr else f"float64 {name}")
+        return "\n".join(lines) + "\n"
+
+    def columns(self) -> dict[str, slice]:
+        """Where each field lies in a decoded message's values.
+
+        Returns
+        -------
+        dict of str to slice
+            Field name -> slice into the message's float64 values (after the
+            CDR header).
+        """
+        out, i = {}, 0
+        for name, w, _ in self.fields:
+            out[name] = slice(i, i + w)
+            i += w
+        return out
+
+
+def _scalars(names: Sequence[str]) -> tuple[tuple[str, int, bool], ...]:
+    return tuple((n, 1, False) for n in names)
+
+
+def parse_ros2msg(text: str) -> tuple[tuple[str, int, bool], ...]:
+    """Fields of a flat float64 ros2msg schema (the ones :class:`ChannelSpec` writes).
+
+    Parameters
+    ----------
+    text : str
+        Schema text; ``#`` comments and blank lines are ignored.
+
+    Returns
+    -------
+    tuple of (str, int, bool)
+        ``(name, width, is_array)`` per field, as :attr:`ChannelSpec.fields`.
+
+    Raises
+    ------
+    InputError
+        A field that is not ``float64`` or ``float64[N]``.
+    """
+    fields = []
+    for raw in text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        typ, name = line.split()
+        if typ == "float64":
+            fields.append((name, 1, False))
+        elif typ.startswith("float64[") and typ.endswith("]"):
+            fields.append((name, int(typ[8:-1]), True))
+        else:
+            raise InputError(f"schema field {line!r}: only float64 fields are supported")
+    return tuple(fields)
+
+
+def numeric_channels(model: mujoco.MjModel) -> tuple[ChannelSpec, ...]:
+    """The numeric channels of a log of ``model``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The simulated model; the array fields of ``/mjflap/state`` have its
+        sizes nq, nv, na, nu (``act`` and ``ctrl`` only when na, nu > 0).
+
+    Returns
+    -------
+    tuple of ChannelSpec
+        ``/mjflap/state``, ``/mjflap/wings``, ``/mjflap/aero/right``,
+        ``/mjflap/aero/left``, ``/mjflap/power``, ``/mjflap/body``, in this order.
+    """
+    state = [("time", 1, False), ("qpos", model.nq, True), ("qvel", model.nv, True)]
+    if model.na:
+        state.append(("act", model.na, True))
+    if model.nu:
+        state.append(("ctrl", model.nu, True))
+    wing = []
+    for j in WING_JOINTS:
+        wing += [j, f"{j}_target"]
+    power = ["total", "right", "left"]
+    return (
+        ChannelSpec("/mjflap/state", SCHEMA_PACKAGE + "SimState", tuple(state),
+                    "MuJoCo state at the start of the step (bit-exact); ctrl is what that "
+                    "step applied (servo targets, target rates, feedforward torques)"),
+        ChannelSpec("/mjflap/wings", SCHEMA_PACKAGE + "WingJoints", _scalars(wing),
+                    "wing hinge angles [rad] and servo target angles [rad] (rates and "
+                    "feedforward torques: /mjflap/state ctrl)"),
+        *(ChannelSpec(f"/mjflap/aero/{s}", SCHEMA_PACKAGE + "WingAero",
+                      _scalars(AERO_FIELDS),
+                      "aerodynamic force [N] (world frame), torque about the pivot [N m] "
+                      "and power [W] of one wing, with the eq 2.3 terms tc td rc am rd")
+          for s in SIDES),
+        ChannelSpec("/mjflap/power", SCHEMA_PACKAGE + "AeroPower", _scalars(power),
+                    "aerodynamic power [W]: total and per wing (per eq 2.3 term: "
+                    "/mjflap/aero/<side> power_<term>)"),
+        ChannelSpec("/mjflap/body", SCHEMA_PACKAGE + "BodyPose", _scalars(BODY_FIELDS),
+                    "thorax position [m] and quaternion (w x y z), world frame"),
+    )
+
+
+def row_layout(model: mujoco.MjModel) -> dict[str, slice]:
+    """Columns of a logged row when there is no simulation record buffer.
+
+    Used by :meth:`mjflap.logs.FlightLog.capture` and the per-step
+    ``on_step`` route; it is the layout of :attr:`mjflap.sim.Simulation.layout`.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The simulated model (sizes nq, nv, nu, na).
+
+    Returns
+    -------
+    dict of str to slice
+        ``time`` [s]; ``qpos``, ``qvel``; ``target`` and ``target_rate`` (the six
+        wing joints' reference angles [rad] and rates [rad/s]); ``loads`` (right
+        then left wing, :data:`AERO_FIELDS` each); ``ctrl``; ``act``.
+    """
+    n0 = 1 + model.nq + model.nv
+    lo = n0 + 12 + 2 * len(AERO_FIELDS)
+    return {"time": slice(0, 1), "qpos": slice(1, 1 + model.nq), "qvel": slice(1 + model.nq, n0),
+            "target": slice(n0, n0 + 6), "target_rate": slice(n0 + 6, n0 + 12),
+            "loads": slice(n0 + 12, lo), "ctrl": slice(lo, lo + model.nu),
+            "act": slice(lo + model.nu, lo + model.nu + model.na)}
+
+
+def layout_key(layout: dict[str, slice]) -> tuple:
+    """A hashable key of a row layout: two layouts with equal keys are equal.
+
+    Parameters
+    ----------
+    layout : dict of str to slice
+        Column name -> slice, as :func:`row_layout`.
+
+    Returns
+    -------
+    tuple
+        Sorted ``(name, start, stop)`` triples.
+    """
+    return tuple(sorted((k, s.start, s.stop) for k, s in layout.items()))

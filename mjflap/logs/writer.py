@@ -1,0 +1,646 @@
+"""The flight log writer: a simulated flight written to an MCAP file as it runs.
+
+    from mjflap.logs import FlightLog
+    from mjflap.sim import load_simulation
+
+    sim = load_simulation()
+    with FlightLog("flight.mcap", sim) as log:
+        sim.add_observer(log)
+        sim.run(20)                     # wingbeats
+
+``mjflap replay flight.mcap`` (:mod:`mjflap.logs.replay`) reads it back,
+verifies it by re-simulation, exports, plots and renders it.
+
+What the file holds:
+
+* numeric channels (:mod:`mjflap.logs.channels`), one message per logged
+  step, ``ros2msg`` schemas and ``cdr`` messages of float64 fields only, so
+  every value is stored bit-exactly: ``/mjflap/state`` (time, qpos, qvel, act,
+  ctrl), ``/mjflap/wings`` (joint and target angles), ``/mjflap/aero/right``
+  and ``/left`` (force, torque, power and their five eq 2.3 terms),
+  ``/mjflap/power`` and ``/mjflap/body`` (thorax pose);
+* Foxglove channels (:mod:`mjflap.logs.foxglove`), decimated to
+  ``scene_rate`` frames per second: ``/tf``, ``/scene/forces`` (force arrows,
+  ``force_scale`` m/N long) and ``/scene/model`` (once per chunk);
+* metadata ``mjflap`` (versions, integrator, timestep, wind, fixed-body flag,
+  channel layout) and ``initial_state``, and the attachments ``model.xml``,
+  ``model.mjb``, ``coefficients.json``, ``kinematics.json`` and
+  ``simulation.json`` (:mod:`mjflap.logs.metadata`).
+
+The data path: rows of logged steps (the simulation's record buffer or the
+log's own) -> :func:`mjflap.logs.encoder.encode_chunk` (one compiled,
+GIL-free call per chunk of about one wingbeat; the reason is given in
+:mod:`mjflap.logs.encoder`) -> :class:`mjflap.logs.McapWriter` (one unbuffered
+``write`` per chunk). Chunk CRC32s are on by default, so replay detects
+corrupted data (``crc=False`` writes MCAP's 0 = "not computed" and saves
+~120 us per wingbeat of background-thread time); compression is off by
+default (``compression="zstd"`` halves the file but costs ~1.3 ms per
+wingbeat, more than the simulation itself).
+
+With :meth:`mjflap.sim.Simulation.run` the log is fed by :meth:`FlightLog.on_chunk`:
+the compiled stepping loop fills the simulation's record buffer, the log hands a
+view of a whole chunk's rows to the writer (its :meth:`FlightLog.chunk_boundary`
+ends the simulation's chunk exactly where a log chunk is full; partial chunks
+are copied) and the encoder encodes them (same bytes as the per-step
+:meth:`FlightLog.on_step` route, tested).
+
+Crash safety: the per-step data is buffered for ``chunk_steps`` steps (about one
+wingbeat), then written as one chunk and flushed to the operating system. With
+``background=False`` that happens before the next chunk is simulated, so a
+killed process loses at most the chunk being simulated; with the default
+background writer the main thread hands chunk i to the worker only once chunk
+i-1 is on disk, so at most the chunk being written and the one being
+simulated are lost. Leaving the ``with`` block by an exception still writes
+the summary and footer.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mjflap.errors import InputError
+from mjflap.logs.channels import (
+    AERO_FIELDS,
+    BODY_FIELDS,
+    layout_key,
+    numeric_channels,
+    row_layout,
+)
+from mjflap.logs.encoder import (
+    CHUNK_HEADER_SIZE,
+    chunk_buffer_size,
+    encode_chunk,
+    message_index_layout,
+    mj_kinematics_address,
+    pack_templates,
+)
+from mjflap.logs.foxglove import (
+    FRAME_TRANSFORMS_SCHEMA,
+    SCENE_UPDATE_SCHEMA,
+    force_arrows_template,
+    frame_transforms_template,
+    scene_model_template,
+)
+from mjflap.logs.mcapfile import McapWriter
+from mjflap.logs.metadata import FlightMetadata
+from mjflap.sim.model import (
+    FEEDFORWARD_ACTUATORS,
+    POSITION_ACTUATORS,
+    ROOT_JOINT,
+    SIDES,
+    THORAX,
+    VELOCITY_ACTUATORS,
+    WING_BODIES,
+    WING_JOINTS,
+)
+
+__all__ = ["DEFAULT_SCENE_RATE", "FlightLog"]
+
+#: Foxglove /tf and /scene/forces frames per simulated second (default) [Hz]
+DEFAULT_SCENE_RATE = 500.0
+
+
+class FlightLog:
+    """Context manager writing a flight to MCAP; also a :class:`~mjflap.sim.Simulation` observer.
+
+    Row k of the numeric channels (:func:`mjflap.logs.numeric_channels`) is
+    the state at the start of logged step k (time t_k, qpos, qvel; as in
+    :class:`mjflap.sim.Trajectory`), the controls and the aerodynamic loads
+    (eq 2.3 terms, world frame) applied during that step, and act after it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file (overwritten).
+    source : Simulation or FlightMetadata
+        A simulation (model, kinematics, coefficients, wind, flags and state
+        are read off it, :meth:`FlightMetadata.from_simulation`), or the
+        metadata itself together with ``model`` (for :meth:`capture`).
+    decimation : int, optional
+        Log every N-th step (1: every step).
+    chunk_steps : int or None, optional
+        Logged steps per chunk; None: about one wingbeat (else 512).
+    scene_rate : float, optional
+        Foxglove ``/tf`` and ``/scene/forces`` frames per second of simulated
+        time [Hz] (0: none).
+    force_scale : float, optional
+        Force arrow length per newton [m/N].
+    compression : {"", "zstd"}, optional
+        Chunk compression ("": none, the default; "zstd" halves the file but
+        costs ~1.3 ms per wingbeat).
+    crc : bool, optional
+        Compute the chunk CRC32 (default on; False writes MCAP's 0 = "not
+        computed", readers then skip the check).
+    background : bool, optional
+        Encode and write chunks in a worker thread.
+    model : mujoco.MjModel or None, optional
+        The model, needed when ``source`` is a :class:`FlightMetadata`.
+
+    Attributes
+    ----------
+    metadata : FlightMetadata
+        What the log records besides the channels.
+    specs : tuple of ChannelSpec
+        The numeric channels.
+    chunk_steps : int
+        Logged steps per chunk.
+    scene_every : int
+        Foxglove frames on every ``scene_every``-th logged step (0: none).
+    steps_logged : int
+        Logged steps handed to the writer so far.
+
+    Raises
+    ------
+    InputError
+        A bad ``decimation``, ``scene_rate`` or ``compression``, or a
+        :class:`FlightMetadata` source without ``model``.
+    """
+
+    def __init__(self, path: str | os.PathLike, source: Any, *, decimation: int = 1,
+                 chunk_steps: int | None = None, scene_rate: float = DEFAULT_SCENE_RATE,
+                 force_scale: float = 2.0, compression: str = "", crc: bool = True,
+                 background: bool = True, model: mujoco.MjModel | None = None) -> None:
+        if isinstance(decimation, bool) or int(decimation) != decimation or decimation < 1:
+            raise InputError(f"FlightLog: decimation must be an integer >= 1, got {decimation!r}")
+        if not (scene_rate >= 0):
+            raise InputError(f"FlightLog: scene_rate must be >= 0 [Hz], got {scene_rate!r}")
+        if compression not in ("", "zstd"):
+            raise InputError(f"FlightLog: compression must be '' or 'zstd', got {compression!r}")
+        self.path = Path(path)
+        layout = None
+        if isinstance(source, FlightMetadata):
+            if model is None:
+                raise InputError("FlightLog: give model= with a FlightMetadata source")
+            self.metadata = source
+        else:
+            self.metadata = FlightMetadata.from_simulation(source)
+            model = source.model
+            layout = getattr(source, "layout", None)
+        self.model = model
+        self.decimation = int(decimation)
+        self.force_scale = float(force_scale)
+        self.compression = compression
+        self.crc = bool(crc)
+        self.background = background
+        dt = model.opt.timestep * self.decimation
+        if chunk_steps is None:
+            freq = ((self.metadata.kinematics or {}).get("right") or {}).get("frequency_hz")
+            chunk_steps = int(math.ceil(1.0 / (freq * dt))) if freq else 512
+        self.chunk_steps = max(int(chunk_steps), 1)
+        self.scene_every = max(int(round(1.0 / (scene_rate * dt))), 1) if scene_rate else 0
+        self.specs = numeric_channels(model)
+        self._layout = dict(layout) if layout else row_layout(model)
+        self._ncol = max(s.stop for s in self._layout.values())
+        self._buf = np.zeros((self.chunk_steps, self._ncol))
+        self._spare = None  # the second row buffer (background writing)
+        self._n = 0
+        self._calls = 0
+        self.steps_logged = 0
+        self._file = None
+        self._writer: McapWriter | None = None
+        self._queue = None
+        self._thread = None
+        self._error: BaseException | None = None
+        self._scratch = mujoco.MjData(model)
+        self._gathers: dict[tuple, tuple] = {}
+        self._ids()
+
+    def _ids(self) -> None:
+        """Joint, actuator and body ids and qpos addresses the gather needs."""
+        m = self.model
+        obj = mujoco.mjtObj
+        jid = [mujoco.mj_name2id(m, obj.mjOBJ_JOINT, j) for j in WING_JOINTS]
+        self._wq = np.array([m.jnt_qposadr[j] for j in jid])
+        act = [[mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, a) for a in names]
+               for names in (POSITION_ACTUATORS, VELOCITY_ACTUATORS, FEEDFORWARD_ACTUATORS)]
+        self._act = np.array(act)
+        root = mujoco.mj_name2id(m, obj.mjOBJ_JOINT, ROOT_JOINT)
+        self._free = bool(root >= 0 and m.jnt_type[root] == mujoco.mjtJoint.mjJNT_FREE)
+        self._root_q = int(m.jnt_qposadr[root]) if self._free else 0
+        self._thorax = mujoco.mj_name2id(m, obj.mjOBJ_BODY, THORAX)
+        self._wing_body = [mujoco.mj_name2id(m, obj.mjOBJ_BODY, WING_BODIES[s]) for s in SIDES]
+        d = self._scratch
+        mujoco.mj_kinematics(m, d)
+        self._fixed_pose = np.concatenate([d.xpos[self._thorax], d.xquat[self._thorax]])
+
+    def _gather(self, layout: dict[str, slice]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(gsrc, gconst, fields per channel) of :func:`encode_chunk` for rows
+        with columns ``layout``: where each numeric field comes from."""
+        key = layout_key(layout)
+        if key in self._gathers:
+            return self._gathers[key]
+        m = self.model
+        col = {k: s.start for k, s in layout.items()}
+        nl = layout["loads"].stop - layout["loads"].start
+        if nl != 2 * len(AERO_FIELDS):
+            raise InputError(f"FlightLog: the record layout has {nl} load columns, "
+                             f"expected {2 * len(AERO_FIELDS)}")
+        src: list[tuple[int, int, float]] = []
+        for spec in self.specs:
+            for name, w, _ in spec.fields:
+                if spec.topic == "/mjflap/state":
+                    src += [(col[name] + j, -1, 0.0) for j in range(w)]
+                elif spec.topic == "/mjflap/wings":
+                    j = WING_JOINTS.index(name.removesuffix("_target"))
+                    if not name.endswith("_target"):
+                        src.append((col["qpos"] + int(self._wq[j]), -1, 0.0))
+                    elif layout.get("target") is not None and \
+                            layout["target"].stop - layout["target"].start == 6:
+                        src.append((col["target"] + j, -1, 0.0))
+                    elif m.nu:
+                        src.append((col["ctrl"] + int(self._act[0, j]), -1, 0.0))
+                    else:
+                        src.append((-1, -1, 0.0))
+                elif spec.topic.startswith("/mjflap/aero/"):
+                    s = SIDES.index(spec.topic.rsplit("/", 1)[1])
+                    src.append((col["loads"] + len(AERO_FIELDS) * s + AERO_FIELDS.index(name),
+                                -1, 0.0))
+                elif spec.topic == "/mjflap/power":
+                    p = col["loads"] + AERO_FIELDS.index("power")
+                    nxt = p + len(AERO_FIELDS)
+                    src.append({"total": (p, nxt, 0.0), "right": (p, -1, 0.0),
+                                "left": (nxt, -1, 0.0)}[name])
+                elif spec.topic == "/mjflap/body":
+                    j = BODY_FIELDS.index(name)
+                    src.append((col["qpos"] + self._root_q + j, -1, 0.0) if self._free
+                               else (-1, -1, float(self._fixed_pose[j])))
+                else:  # pragma: no cover
+                    raise KeyError(spec.topic)
+        gsrc = np.array([(a, b) for a, b, _ in src], np.int64)
+        gconst = np.array([c for _, _, c in src])
+        nf = np.array([spec.width for spec in self.specs], np.int64)
+        self._gathers[key] = (gsrc, gconst, nf)
+        return self._gathers[key]
+
+    # ---- context manager -------------------------------------------------
+    def __enter__(self) -> FlightLog:
+        """Open the file (:meth:`open`)."""
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Close the file (:meth:`close`), also when leaving by an exception."""
+        self.close()
+
+    def open(self) -> None:
+        """Create the file: header, metadata, attachments, schemas, channels.
+
+        Idempotent; :meth:`__enter__` calls it. With ``background`` the
+        worker thread starts here.
+        """
+        if self._writer is not None:
+            return
+        self._file = open(self.path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        w = self._writer = McapWriter(self._file, compression=self.compression, crc=self.crc)
+        w.start()
+        md = self.metadata
+        w.add_metadata("mjflap", md.metadata_record() | {
+            "decimation": str(self.decimation), "chunk_steps": str(self.chunk_steps),
+            "scene_every": str(self.scene_every), "force_scale_m_per_N": repr(self.force_scale),
+            "chunk_crc": json.dumps(self.crc), "compression": self.compression,
+            "row_semantics": "state at the start of the step; ctrl and loads applied during it"})
+        w.add_metadata("initial_state", {k: json.dumps(v) for k, v in md.initial_state.items()})
+        for name, media, data in md.attachments():
+            w.add_attachment(name, media, data)
+        cids = []
+        for spec in self.specs:
+            sid = w.add_schema(spec.schema_name, "ros2msg", spec.ros2msg().encode())
+            cids.append(w.add_channel(spec.topic, "cdr", sid, {"description": spec.description}))
+        tf = w.add_schema("foxglove.FrameTransforms", "jsonschema",
+                          json.dumps(FRAME_TRANSFORMS_SCHEMA).encode())
+        su = w.add_schema("foxglove.SceneUpdate", "jsonschema",
+                          json.dumps(SCENE_UPDATE_SCHEMA).encode())
+        cids += [w.add_channel("/tf", "json", tf), w.add_channel("/scene/forces", "json", su),
+                 w.add_channel("/scene/model", "json", su)]
+        self._cids = np.array(cids, np.int64)
+        self._seq = np.zeros(len(cids), np.int64)
+        self._tmpl, self._slots, self._meta = pack_templates((
+            frame_transforms_template(), force_arrows_template(self.force_scale),
+            scene_model_template(self.model)))
+        m, d = self.model, self._scratch
+        kaddr = mj_kinematics_address()
+        self._kin_base = [kaddr, m._address, d._address, 0, 0, 0, len(AERO_FIELDS),
+                          self._thorax, *self._wing_body, m.nq]
+        self._kin_arrays = (d.qpos, d.xpos, d.xquat, d.xipos)
+        self._out = np.zeros(0, np.uint8)
+        if self.background:
+            import queue
+            import threading
+
+            self._queue = queue.Queue(maxsize=1)
+            self._thread = threading.Thread(target=self._worker, name="mjflap-flightlog",
+                                            daemon=True)
+            self._thread.start()
+
+    def _worker(self) -> None:
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                if self._error is None:
+                    self._write_block(*item)
+            except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
+                self._error = e
+            finally:
+                self._queue.task_done()
+
+    def _raise_worker_error(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise OSError(f"flight log {str(self.path)!r}: writing failed: {err}") from err
+
+    def close(self) -> None:
+        """Write what is buffered, the summary and the footer; close the file.
+
+        Idempotent; :meth:`__exit__` calls it. Waits for the worker thread.
+
+        Raises
+        ------
+        OSError
+            Writing a chunk failed (in the worker thread).
+        """
+        if self._writer is None or self._file is None:
+            return
+        try:
+            self.flush()
+        finally:
+            try:
+                if self._thread is not None:
+                    self._queue.put(None)
+                    self._thread.join()
+                    self._thread = None
+                    self._queue = None
+                self._raise_worker_error()
+            finally:
+                try:
+                    self._writer.finish()
+                finally:
+                    self._file.close()
+                    self._file = None
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes written to the file so far."""
+        return self._writer.bytes_written if self._writer else 0
+
+    # ---- capture ---------------------------------------------------------
+    def _row(self) -> np.ndarray:
+        """The next row of the own buffer (flushed when full by the caller)."""
+        return self._buf[self._n]
+
+    def _advance_row(self) -> None:
+        """Count the row just filled; flush a full buffer."""
+        self._n += 1
+        if self._n == self.chunk_steps:
+            self.flush()
+
+    def on_step(self, sim: Any, record: Any) -> None:
+        """Per-step observer hook of :class:`mjflap.sim.Simulation`.
+
+        Logs the state at the start of the step (``record``), the controls and
+        the loads ``sim.injector.out`` of every ``decimation``-th call.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation that stepped.
+        record : StepRecord
+            The step's record (time, qpos, qvel at its start; ``data``).
+        """
+        k = self._calls
+        self._calls = k + 1
+        if k % self.decimation:
+            return
+        d = record.data
+        inj = getattr(sim, "injector", None)
+        lay = self._layout
+        r = self._row()
+        r[:] = 0.0
+        r[lay["time"]] = record.time
+        r[lay["qpos"]] = record.qpos
+        r[lay["qvel"]] = record.qvel
+        if inj is not None:
+            r[lay["loads"]] = np.asarray(inj.out).ravel()
+            ref = np.asarray(inj.reference_targets)
+            r[lay["target"]] = ref[0]
+            r[lay["target_rate"]] = ref[1]
+        elif self.model.nu:
+            r[lay["target"]] = d.ctrl[self._act[0]]
+        r[lay["ctrl"]] = d.ctrl
+        r[lay["act"]] = d.act
+        self._advance_row()
+
+    def on_chunk(self, sim: Any, start: int, stop: int) -> None:
+        """Chunk hook of :meth:`mjflap.sim.Simulation.advance`.
+
+        Steps start..stop-1 were simulated; their rows are read from the
+        simulation's record buffer (:meth:`~mjflap.sim.Simulation.recorded`, no
+        per-step work). A whole log chunk is handed to the writer as a view
+        of that buffer (rows of finished steps are never written again), no
+        copy; partial chunks are copied into the log's own buffer.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation that advanced.
+        start : int
+            First simulated step of the chunk (step count).
+        stop : int
+            One past its last step.
+        """
+        d = self.decimation
+        first = start + (-self._calls) % d
+        self._calls += stop - start
+        if first >= stop:
+            return
+        e = sim.record_every
+        rec = sim.recorded(0, stop)
+        lay = sim.layout
+        ks = np.arange(first, stop, d) if (d != 1 or e != 1) else None
+        i0, total = first, len(range(first, stop, d))
+        while total:
+            i = self._n
+            m = min(total, self.chunk_steps - i)
+            if ks is None:
+                rows = rec[i0:i0 + m]
+                i0 += m
+            else:
+                rows = rec[ks[:m] // e]
+                ks = ks[m:]
+            total -= m
+            if i == 0 and m == self.chunk_steps:
+                self._hand_over(rows, lay)  # zero copy
+                continue
+            buf = self._buf[i:i + m]
+            if lay is self._layout or layout_key(lay) == layout_key(self._layout):
+                buf[:, :rows.shape[1]] = rows
+            else:
+                for key, s in lay.items():
+                    if key in self._layout:
+                        buf[:, self._layout[key]] = rows[:, s]
+            self._n = i + m
+            if self._n == self.chunk_steps:
+                self.flush()
+
+    def chunk_boundary(self, sim: Any) -> int:
+        """Steps until the next chunk of the log is full.
+
+        The simulation ends its compiled chunk there, so each log chunk is
+        written as soon as it is simulated.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation feeding the log.
+
+        Returns
+        -------
+        int
+            Steps to simulate before the next :meth:`on_chunk` call.
+        """
+        d = self.decimation
+        j0 = -(-self._calls // d) * d  # next logged step, in steps seen
+        return j0 + (self.chunk_steps - self._n - 1) * d - self._calls + 1
+
+    def chunk_ok(self, sim: Any) -> bool:
+        """Whether every step to log is kept in the simulation's record buffer.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation feeding the log.
+
+        Returns
+        -------
+        bool
+            True when the chunked route (:meth:`on_chunk`) can be used
+            (``record_every`` divides the decimation and the phase matches).
+        """
+        e = sim.record_every
+        return e == 1 or (self.decimation % e == 0 and (sim.step_count - self._calls) % e == 0)
+
+    def capture(self, time: float, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray,
+                ctrl: np.ndarray, aero: np.ndarray | None = None) -> None:
+        """Log one step without a Simulation (every ``decimation``-th call).
+
+        Parameters
+        ----------
+        time : float
+            Time at the start of the step [s].
+        qpos : ndarray, shape (nq,)
+            Positions at its start (free joint: [m] and quaternion w x y z).
+        qvel : ndarray, shape (nv,)
+            Velocities at its start ([m/s], [rad/s]).
+        act : ndarray, shape (na,)
+            Actuator activations after the step.
+        ctrl : ndarray, shape (nu,)
+            Controls applied during the step (servo targets [rad], target
+            rates [rad/s], feedforward torques [N m]).
+        aero : ndarray, shape (2, 42), optional
+            Right and left wing loads in :data:`~mjflap.logs.AERO_FIELDS`
+            order (world frame; [N], [N m], [W]); zeros if None.
+        """
+        k = self._calls
+        self._calls = k + 1
+        if k % self.decimation:
+            return
+        lay = self._layout
+        r = self._row()
+        r[:] = 0.0
+        r[lay["time"]] = float(time)
+        r[lay["qpos"]] = qpos
+        r[lay["qvel"]] = qvel
+        r[lay["act"]] = act
+        r[lay["ctrl"]] = ctrl
+        if self.model.nu:
+            r[lay["target"]] = np.asarray(ctrl, float)[self._act[0]]
+        if aero is not None:
+            r[lay["loads"]] = np.asarray(aero, float).ravel()
+        self._advance_row()
+
+    # ---- encoding --------------------------------------------------------
+    def flush(self) -> None:
+        """Hand the buffered rows to the writer as one chunk.
+
+        With ``background`` the worker thread encodes and writes it; the
+        previous chunk is on disk first.
+        """
+        n = self._n
+        if n == 0 or self._writer is None:
+            return
+        self._n = 0
+        rows = self._buf[:n]
+        if self._queue is not None:  # the worker owns this buffer now
+            if self._spare is None:
+                self._spare = np.zeros_like(self._buf)
+            self._spare, self._buf = self._buf, self._spare
+        self._hand_over(rows, self._layout)
+
+    def _hand_over(self, rows: np.ndarray, layout: dict[str, slice]) -> None:
+        """Give logged rows to the writer (this thread or the worker)."""
+        self._raise_worker_error()
+        k0 = self.steps_logged
+        self.steps_logged += len(rows)
+        gather = self._gather(layout)
+        if self._queue is None:
+            self._write_block(rows, gather, layout, k0)
+            return
+        # the previous chunk is on disk first (so at most the chunk being
+        # written and the one being simulated are not yet in the file)
+        self._queue.join()
+        self._raise_worker_error()
+        self._queue.put((rows, gather, layout, k0))
+
+    def _scene_poses(self, rows: np.ndarray, layout: dict[str, slice], k0: int) -> np.ndarray:
+        """(ns, 27) thorax / wing poses and wing coms of the scene rows, through
+        MuJoCo's Python bindings (only when mj_kinematics is not reachable
+        from compiled code)."""
+        if not self.scene_every or self._kin_base[0]:
+            return np.zeros((0, 27))
+        m, d = self.model, self._scratch
+        sel = np.flatnonzero(np.arange(k0, k0 + len(rows)) % self.scene_every == 0)
+        out = np.zeros((len(sel), 27))
+        ids = [self._thorax, *self._wing_body]
+        for r, i in enumerate(sel):
+            d.qpos[:] = rows[i, layout["qpos"]]
+            mujoco.mj_kinematics(m, d)
+            out[r, :21] = np.concatenate([d.xpos[ids], d.xquat[ids]], 1).ravel()
+            out[r, 21:] = d.xipos[self._wing_body].ravel()
+        return out
+
+    def _write_block(self, rows: np.ndarray, gather: tuple, layout: dict[str, slice],
+                     k0: int) -> None:
+        """Encode logged rows k0.. as one chunk (compiled, GIL released) and
+        write it."""
+        gsrc, gconst, nf = gather
+        n = len(rows)
+        nc = len(nf)
+        ns = (-(-(k0 + n) // self.scene_every) - -(-k0 // self.scene_every)) \
+            if self.scene_every else 0
+        need = chunk_buffer_size(n, nf, ns, self._meta)
+        if len(self._out) < need:
+            self._out = np.zeros(int(need * 1.25), np.uint8)
+        kin = np.array(self._kin_base, np.int64)
+        kin[3] = layout["time"].start
+        kin[4] = layout["qpos"].start
+        kin[5] = layout["loads"].start
+        nidx = max(n, 1)
+        idx_t = np.empty((nc + 3, nidx), np.uint64)
+        idx_o = np.empty((nc + 3, nidx), np.uint64)
+        idx_n = np.zeros(nc + 3, np.int64)
+        pre = self._scene_poses(rows, layout, k0)
+        kq, kx, kxq, kxi = self._kin_arrays
+        end, idx_end, t_lo, t_hi = encode_chunk(
+            rows, k0, gsrc, gconst, nf, self._cids, self._seq, CHUNK_HEADER_SIZE,
+            self.scene_every, self._tmpl, self._slots, self._meta, kin, kq, kx, kxq, kxi, pre,
+            self.force_scale, self._out, idx_t, idx_o, idx_n)
+        index = message_index_layout(self._cids, idx_n)
+        self._writer.write_chunk(self._out, int(end), int(idx_end), int(t_lo), int(t_hi), index)
