@@ -22,6 +22,7 @@ from mjflap.logs import (
     kinematics_to_dict,
     parse_ros2msg,
 )
+from mjflap.logs.foxglove import quaternion_x_to
 from mjflap.sim.simulation import load_simulation
 
 JS = Path(__file__).parent / "js"
@@ -262,3 +263,24 @@ def test_foxglove_frames_match_mujoco_kinematics(flight):
                               np.array([q[0], -q[1], -q[2], -q[3]]))
         np.testing.assert_allclose([w["translation"][a] for a in "xyz"], rel, atol=1e-10)
 
+
+def test_force_arrows_match_the_reference_quaternion(flight):
+    """The compiled encoder's /scene/forces arrows: from each wing's centre of
+    mass along its logged force (plain reference: foxglove.quaternion_x_to),
+    0.8 / 0.2 of force_scale * |F| for shaft / head [m]."""
+    path, _, traj, log = flight
+    with open(path, "rb") as f:
+        scene = [(m.log_time, json.loads(m.data)) for _, _, m in
+                 make_reader(f).iter_messages(topics=["/scene/forces"])]
+    times = np.rint(traj.time * 1e9).astype(np.int64)
+    assert len(scene) == -(-len(traj) // log.scene_every)
+    for t, msg in scene[::5]:
+        i = int(np.flatnonzero(times == t)[0])
+        for s, arrow in enumerate(msg["entities"][0]["arrows"]):
+            force = traj.force[i, s]
+            q = arrow["pose"]["orientation"]
+            np.testing.assert_allclose([q[a] for a in "wxyz"], quaternion_x_to(force),
+                                       rtol=1e-8, atol=1e-9)
+            length = np.linalg.norm(force) * log.force_scale
+            np.testing.assert_allclose(arrow["shaft_length"], 0.8 * length, rtol=1e-8)
+            np.testing.assert_allclose(arrow["head_length"], 0.2 * length, rtol=1e-8)
