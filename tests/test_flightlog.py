@@ -1,5 +1,5 @@
-"""MCAP flight logs: written by mjflap.logs.flightlog, read by the mcap library's own
-readers and by the TypeScript @mcap/core reader (tests/js)."""
+"""MCAP flight logs: written by mjflap.logs (writer, encoder, MCAP records), read by
+the mcap library's own readers and by the TypeScript @mcap/core reader (tests/js)."""
 
 from __future__ import annotations
 
@@ -15,13 +15,14 @@ from mcap.reader import NonSeekingReader, make_reader
 from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import preset
 from mjflap.errors import InputError
-from mjflap.logs.flightlog import (
+from mjflap.logs import (
     AERO_FIELDS,
     FlightLog,
     kinematics_from_dict,
     kinematics_to_dict,
     parse_ros2msg,
 )
+from mjflap.logs.foxglove import quaternion_x_to
 from mjflap.sim.simulation import load_simulation
 
 JS = Path(__file__).parent / "js"
@@ -29,10 +30,15 @@ NUMERIC = ["/mjflap/state", "/mjflap/wings", "/mjflap/aero/right", "/mjflap/aero
            "/mjflap/power", "/mjflap/body"]
 
 
+def observe(sim, log) -> None:
+    """Attach the log to the simulation (to become ``sim.add_observer(log)``)."""
+    sim.observers = (log,)
+
+
 def fly(path: Path, wingbeats: float = 1.5, **kw):
     sim = load_simulation()
     with FlightLog(path, sim, **kw) as log:
-        sim.observers = (log,)
+        observe(sim, log)
         traj = sim.run(wingbeats)
     return sim, traj, log
 
@@ -121,7 +127,7 @@ def test_exception_inside_with_still_finishes_the_file(tmp_path):
     sim = load_simulation()
     path = tmp_path / "crash.mcap"
     with pytest.raises(RuntimeError), FlightLog(path, sim) as log:
-        sim.observers = (log,)
+        observe(sim, log)
         sim.run(0.6)
         raise RuntimeError("boom")
     with open(path, "rb") as f:
@@ -182,7 +188,7 @@ def test_chunked_logging_equals_per_step_observer_logging(tmp_path, kw):
         sim.chunked = chunked
         path = tmp_path / f"{chunked}.mcap"
         with FlightLog(path, sim, **kw) as log:
-            sim.observers = (log,)
+            observe(sim, log)
             assert (sim.fast_path() == "") == chunked
             traj = sim.run(1.7)
         recs.append(replay.read_log(path))
@@ -256,3 +262,25 @@ def test_foxglove_frames_match_mujoco_kinematics(flight):
         mujoco.mju_rotVecQuat(rel, d.xpos[m.body("wing_right").id] - p,
                               np.array([q[0], -q[1], -q[2], -q[3]]))
         np.testing.assert_allclose([w["translation"][a] for a in "xyz"], rel, atol=1e-10)
+
+
+def test_force_arrows_match_the_reference_quaternion(flight):
+    """The compiled encoder's /scene/forces arrows: from each wing's centre of
+    mass along its logged force (plain reference: foxglove.quaternion_x_to),
+    0.8 / 0.2 of force_scale * |F| for shaft / head [m]."""
+    path, _, traj, log = flight
+    with open(path, "rb") as f:
+        scene = [(m.log_time, json.loads(m.data)) for _, _, m in
+                 make_reader(f).iter_messages(topics=["/scene/forces"])]
+    times = np.rint(traj.time * 1e9).astype(np.int64)
+    assert len(scene) == -(-len(traj) // log.scene_every)
+    for t, msg in scene[::5]:
+        i = int(np.flatnonzero(times == t)[0])
+        for s, arrow in enumerate(msg["entities"][0]["arrows"]):
+            force = traj.force[i, s]
+            q = arrow["pose"]["orientation"]
+            np.testing.assert_allclose([q[a] for a in "wxyz"], quaternion_x_to(force),
+                                       rtol=1e-8, atol=1e-9)
+            length = np.linalg.norm(force) * log.force_scale
+            np.testing.assert_allclose(arrow["shaft_length"], 0.8 * length, rtol=1e-8)
+            np.testing.assert_allclose(arrow["head_length"], 0.2 * length, rtol=1e-8)
