@@ -14,8 +14,8 @@ from mjflap.errors import MjflapError
 
 
 def _cases(specs: Sequence[str], skip_cycles: int):
-    from mjflap.cases.case import load_case
     from mjflap.cases.fitting import prepare
+    from mjflap.cases.loading import load_case
 
     return [prepare(load_case(s), skip_cycles=skip_cycles) for s in specs]
 

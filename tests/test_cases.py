@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from mjflap.cases.case import PLAIN_MIRROR, load_case, load_plain, save_plain
+from mjflap.cases.loading import load_case
+from mjflap.cases.plain import PLAIN_MIRROR, load_plain, save_plain
 from mjflap.cases.wabbit import DATA_DIR, builtin_case
 from mjflap.core.kinematics import angular_acceleration_wing, angular_velocity_wing
 from mjflap.errors import InputError

@@ -13,6 +13,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from mjflap.cases import wabbit
+from mjflap.cases.case import eq21_angles
 from mjflap.cases.wabbit import (
     BUILTIN_CASES,
     DATA_DIR,
@@ -20,7 +21,6 @@ from mjflap.cases.wabbit import (
     OURS_TO_WABBIT_WING,
     base_frame,
     builtin_case,
-    eq21_angles,
     load_wabbit,
 )
 from mjflap.core.kinematics import angular_acceleration_wing, angular_velocity_wing

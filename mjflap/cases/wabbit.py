@@ -67,15 +67,41 @@ velocity/acceleration ``-D omega_left``, force ``S F``, moment ``-S M``
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 
-from mjflap.cases.case import Case, WingRecord
+from mjflap.cases.case import Case, WingRecord, eq21_angles
 from mjflap.core.kinematics import PERMUTATION
+from mjflap.core.planforms import planform_for_wabbit
 from mjflap.core.wing import Planform, from_edges
 from mjflap.errors import InputError
+
+__all__ = [
+    "BUILTIN_CASES",
+    "DATA_DIR",
+    "KINEMATICS_COLUMNS",
+    "NORMAL_FLIP",
+    "OURS_TO_WABBIT_WING",
+    "Ini",
+    "base_frame",
+    "body_matrix",
+    "builtin_case",
+    "eq21_rates",
+    "is_wabbit_folder",
+    "load_wabbit",
+    "read_ini",
+    "remove_restart_overlaps",
+    "rx",
+    "ry",
+    "rz",
+    "stroke_matrix",
+    "vertical_from_params",
+    "wabbit_angular_velocity",
+    "wing_matrix",
+]
 
 #: our wing (x, y, z) -> WABBIT wing (x_w, y_w, z_w) components: v_w = C v_ours.
 OURS_TO_WABBIT_WING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
@@ -179,15 +205,6 @@ def base_frame(psi, beta, gamma, eta) -> np.ndarray:
     stroke-plane normal about which WABBIT's phi turns."""
     return np.swapaxes(body_matrix(psi, beta, gamma), -1, -2) @ np.swapaxes(
         stroke_matrix(eta, "right"), -1, -2) @ PERMUTATION
-
-
-def eq21_angles(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(phi, theta, alpha) of ``local = R_Z(phi) R_Y(theta) P R_z(alpha)`` (eq 2.1
-    right factor), unwrapped along the first axis."""
-    theta = np.arcsin(np.clip(-local[:, 2, 2], -1.0, 1.0))
-    phi = np.unwrap(np.arctan2(local[:, 1, 2], local[:, 0, 2]))
-    alpha = np.unwrap(np.arctan2(local[:, 2, 0], local[:, 2, 1]))
-    return phi, theta, alpha
 
 
 def eq21_rates(angles, omega, omega_dot):
@@ -408,19 +425,17 @@ def _fourier_outline_area(path: Path) -> float | None:
     return math.pi * (a0 / 2) ** 2 + 0.5 * math.pi * harmonics
 
 
-def _planform(folder: Path, ini, params: Path) -> tuple[Planform, str]:
+def _run_planform(folder: Path, ini: Ini) -> tuple[Planform, str]:
+    """The run's planform and how it was found: the named outline of a bundled
+    case (:func:`mjflap.core.planforms.planform_for_wabbit`), else a
+    placeholder rectangle of the Fourier outline's area."""
     try:
-        from mjflap.core.planforms import planform_for_wabbit  # written alongside; optional
-    except ImportError:
-        planform_for_wabbit = None
-    if planform_for_wabbit is not None:
-        try:
-            p = planform_for_wabbit(folder.name)
-        except InputError:
-            p = None  # not a folder name the planform module knows
-        if p is not None:
-            return p, (f"planform {p.name!r} from mjflap.core.planforms.planform_for_wabbit"
-                       f"({folder.name!r})")
+        p = planform_for_wabbit(folder.name)
+    except InputError:
+        p = None  # not a folder name the planform module knows
+    if p is not None:
+        return p, (f"planform {p.name!r} from mjflap.core.planforms.planform_for_wabbit"
+                   f"({folder.name!r})")
     shape = ini.get("Insects", "WingShape", fallback="").strip()
     area = None
     if shape.startswith("from_file::"):
@@ -441,18 +456,20 @@ def _planform(folder: Path, ini, params: Path) -> tuple[Planform, str]:
 # --------------------------------------------------------------------------
 
 
-def load_wabbit(folder: str | Path, *, name: str | None = None,
-                planform: Planform | None = None) -> Case:
-    """Read a tethered WABBIT run folder (kinematics.t, forces_*wing.t,
-    moments_*wing.t, aero_power.t, PARAMS.ini) into a :class:`Case`.
+@dataclass(frozen=True)
+class _RunParams:
+    """What PARAMS.ini of a tethered run fixes: stroke-plane angle eta0 [rad],
+    body yaw/pitch/roll [rad], mean flow u_mean_set, the flapping wings."""
 
-    Restart overlaps are removed (last occurrence of each time kept) and the
-    files are aligned on their common time stamps. WABBIT units: density 1,
-    R = 1, f = 1. See the module docstring for the frame mapping.
-    """
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError(f"{folder}: not a folder (expected a WABBIT run folder)")
+    ini: Ini
+    path: Path
+    eta0: float
+    yaw_pitch_roll: np.ndarray
+    u_mean: np.ndarray
+    sides: list[str]
+
+
+def _read_params(folder: Path) -> _RunParams:
     params = folder / "PARAMS.ini"
     ini = read_ini(params)
     if not ini.has_section("Insects"):
@@ -468,7 +485,18 @@ def load_wabbit(folder: str | Path, *, name: str | None = None,
              if _ini_flag(ini, params, "Insects", key, "no")]
     if not sides:
         raise InputError(f"{params}: fields [Insects] RightWing/LeftWing: no wing is 'yes'")
+    return _RunParams(ini=ini, path=params, eta0=eta0, yaw_pitch_roll=ypr0, u_mean=u_mean,
+                      sides=sides)
 
+
+#: a run's logged tables by key ("kin", "power", "F<side>", "M<side>"): (file, rows)
+_Tables = dict[str, tuple[Path, np.ndarray]]
+
+
+def _read_tables(folder: Path, sides: list[str]) -> _Tables:
+    """The run's .t files, restart overlaps removed (last occurrence of each
+    time kept), the unset final kinematics rows dropped, and aligned on their
+    common time stamps (identically printed by the solver)."""
     kin_path = folder / "kinematics.t"
     _check_kinematics_header(kin_path)
     tables = {"kin": (kin_path, _parse_table(kin_path, KINEMATICS_COLUMNS))}
@@ -482,7 +510,6 @@ def load_wabbit(folder: str | Path, *, name: str | None = None,
         tables[key] = (path, data[remove_restart_overlaps(data[:, 0], path)])
     tables["kin"] = (kin_path, _drop_unset_final_rows(tables["kin"][1], sides, kin_path))
 
-    # align on common time stamps (identically printed by the solver)
     common = tables["kin"][1][:, 0]
     for _, data in tables.values():
         common = np.intersect1d(common, data[:, 0])
@@ -492,75 +519,164 @@ def load_wabbit(folder: str | Path, *, name: str | None = None,
                          f"(shortest file has {shortest}); they do not belong together")
     for key, (path, data) in tables.items():
         tables[key] = (path, data[np.searchsorted(data[:, 0], common)])
-    kin = tables["kin"][1]
-    time = kin[:, 0]
+    return tables
 
-    # body at rest, angles as in PARAMS.ini
+
+def _body_angles(kin: np.ndarray, kin_path: Path, run: _RunParams
+                 ) -> tuple[float, float, float, float]:
+    """(psi, beta, gamma, eta) of a body at rest, checked against PARAMS.ini."""
     body = kin[:, _COL["xc_body_g_x"]:_COL["eta"] + 1]
     if np.ptp(body, axis=0).max() > 1e-9:
         j = int(np.argmax(np.ptp(body, axis=0)))
         raise InputError(f"{kin_path}: column {KINEMATICS_COLUMNS[1 + j]!r} varies in time; "
                          "only a tethered body at rest is supported")
     psi, beta, gamma, eta = body[0, 3:]
+    ypr0 = run.yaw_pitch_roll
     for label, logged, param in (("psi", psi, ypr0[2]), ("beta", beta, ypr0[1]),
-                                 ("gamma", gamma, ypr0[0]), ("eta", eta, eta0)):
+                                 ("gamma", gamma, ypr0[0]), ("eta", eta, run.eta0)):
         if abs(math.remainder(logged - param, 2 * math.pi)) > 1e-6:
             raise InputError(f"{kin_path}: column {label!r} = {logged!r} rad disagrees with "
-                             f"{params} ({param!r} rad from yawpitchroll_0/eta0)")
+                             f"{run.path} ({param!r} rad from yawpitchroll_0/eta0)")
+    return psi, beta, gamma, eta
 
-    m_body = body_matrix(psi, beta, gamma)[0]
+
+def _sagittal_mirror(m_body: np.ndarray) -> np.ndarray:
+    """The reflection through the body's sagittal plane, in lab coordinates.
+
+    The print-rounding of the logged angles (gamma = 3.14159265) is snapped to
+    the exact reflection when it is within 1e-6 of a signed permutation-like
+    matrix.
+    """
     mirror = m_body.T @ np.diag([1.0, -1.0, 1.0]) @ m_body
-    # snap the print-rounding of the logged angles (gamma = 3.14159265) to the exact
-    # reflection when it is within 1e-6 of a signed permutation-like matrix
     snapped = np.round(mirror)
     if np.abs(mirror - snapped).max() < 1e-6:
         mirror = snapped
-    base = base_frame(psi, beta, gamma, eta)[0]
-    c = OURS_TO_WABBIT_WING
-    n = time.size
-    wings = []
-    for side in sides:
-        s = "r" if side == "right" else "l"
-        alpha, phi, theta = (kin[:, _COL[f"{a}_{s}"]] for a in ("alpha", "phi", "theta"))
-        m_wing = wing_matrix(alpha, phi, theta, eta, side)
-        rot = m_body.T @ np.swapaxes(m_wing, -1, -2) @ c  # our wing -> lab
-        omega = kin[:, _COL[f"rot_rel_{s}_w_x"]:_COL[f"rot_rel_{s}_w_z"] + 1] @ c  # C^T w
-        omega_dot = kin[:, _COL[f"rot_dt_{s}_w_x"]:_COL[f"rot_dt_{s}_w_z"] + 1] @ c
-        force = tables[f"F{side}"][1][:, 1:4]
-        moment = tables[f"M{side}"][1][:, 1:4]
-        omega_lab = np.einsum("nij,nj->ni", rot, omega)
-        power = -np.einsum("ni,ni->n", moment, omega_lab)
-        air = -u_mean
-        if side == "left":
-            d = NORMAL_FLIP
-            rot = mirror @ rot @ d
-            omega, omega_dot = -omega @ d, -omega_dot @ d
-            force, moment = force @ mirror.T, -(moment @ mirror.T)
-            air = mirror @ air
-        local = base.T @ rot
-        angles = eq21_angles(local)
-        rates, accels = eq21_rates(angles, omega, omega_dot)
-        wings.append(WingRecord(
-            side=side, rotation=rot, angular_velocity=omega, angular_acceleration=omega_dot,
-            feathering_rate=rates[2], feathering_acceleration=accels[2],
-            pivot_velocity=np.einsum("nji,j->ni", rot, air),
-            pivot_acceleration=np.zeros((n, 3)), force=force, moment=moment, power=power))
+    return mirror
 
-    vertical, why = vertical_from_params(ini, params)
+
+@dataclass(frozen=True)
+class _RunFrames:
+    """Body attitude M_body (lab -> body), stroke-plane angle eta [rad], our eq
+    2.1 base frame of the right wing, the sagittal mirror S, the air velocity
+    relative to the tethered body (-u_mean, lab frame)."""
+
+    m_body: np.ndarray
+    eta: float
+    base: np.ndarray
+    mirror: np.ndarray
+    air: np.ndarray
+
+
+def _wing_record(side: str, tables: _Tables, frames: _RunFrames) -> WingRecord:
+    """One wing in our eq 2.1 frame (module docstring): ``R = M_body^T
+    M_wing^T C``, ``omega = C^T w``; a left wing mirrored to ``S R D``,
+    ``-D omega``, ``S F``, ``-S M``; feathering rates by the inverse of eq 2.2."""
+    kin = tables["kin"][1]
+    s = "r" if side == "right" else "l"
+    c = OURS_TO_WABBIT_WING
+    alpha, phi, theta = (kin[:, _COL[f"{a}_{s}"]] for a in ("alpha", "phi", "theta"))
+    m_wing = wing_matrix(alpha, phi, theta, frames.eta, side)
+    rot = frames.m_body.T @ np.swapaxes(m_wing, -1, -2) @ c  # our wing -> lab
+    omega = kin[:, _COL[f"rot_rel_{s}_w_x"]:_COL[f"rot_rel_{s}_w_z"] + 1] @ c  # C^T w
+    omega_dot = kin[:, _COL[f"rot_dt_{s}_w_x"]:_COL[f"rot_dt_{s}_w_z"] + 1] @ c
+    force = tables[f"F{side}"][1][:, 1:4]
+    moment = tables[f"M{side}"][1][:, 1:4]
+    omega_lab = np.einsum("nij,nj->ni", rot, omega)
+    power = -np.einsum("ni,ni->n", moment, omega_lab)
+    air = frames.air
+    if side == "left":
+        d, mirror = NORMAL_FLIP, frames.mirror
+        rot = mirror @ rot @ d
+        omega, omega_dot = -omega @ d, -omega_dot @ d
+        force, moment = force @ mirror.T, -(moment @ mirror.T)
+        air = mirror @ air
+    angles = eq21_angles(frames.base.T @ rot)
+    rates, accels = eq21_rates(angles, omega, omega_dot)
+    return WingRecord(
+        side=side, rotation=rot, angular_velocity=omega, angular_acceleration=omega_dot,
+        feathering_rate=rates[2], feathering_acceleration=accels[2],
+        pivot_velocity=np.einsum("nji,j->ni", rot, air),
+        pivot_acceleration=np.zeros((kin.shape[0], 3)), force=force, moment=moment, power=power)
+
+
+def load_wabbit(folder: str | Path, *, name: str | None = None,
+                planform: Planform | None = None) -> Case:
+    """Read a tethered WABBIT run folder into a :class:`~mjflap.cases.case.Case`.
+
+    Restart overlaps are removed (last occurrence of each time kept) and the
+    files are aligned on their common time stamps. See the module docstring
+    for the frame mapping onto the eq 2.1 wing frame.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Holds ``kinematics.t``, ``forces_<side>wing.t``,
+        ``moments_<side>wing.t``, ``aero_power.t`` and ``PARAMS.ini``.
+    name : str or None, optional
+        Case name; default the folder name.
+    planform : Planform or None, optional
+        The wing's strips [R]; default the bundled outline of a known case
+        folder, else a placeholder rectangle (said in ``Case.source``).
+
+    Returns
+    -------
+    Case
+        WABBIT units: density 1, R = 1, f = 1; left wings mirrored through the
+        body's sagittal plane.
+
+    Raises
+    ------
+    InputError
+        Naming the file, column or field, for missing, non-numeric,
+        non-finite or inconsistent input, a moving body or a tilted gravity.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"{folder}: not a folder (expected a WABBIT run folder)")
+    run = _read_params(folder)
+    tables = _read_tables(folder, run.sides)
+    kin_path, kin = tables["kin"]
+    psi, beta, gamma, eta = _body_angles(kin, kin_path, run)
+    m_body = body_matrix(psi, beta, gamma)[0]
+    frames = _RunFrames(m_body=m_body, eta=eta, base=base_frame(psi, beta, gamma, eta)[0],
+                        mirror=_sagittal_mirror(m_body), air=-run.u_mean)
+    wings = tuple(_wing_record(side, tables, frames) for side in run.sides)
+    vertical, why = vertical_from_params(run.ini, run.path)
     if planform is None:
-        planform, how = _planform(folder, ini, params)
+        planform, how = _run_planform(folder, run.ini)
     else:
         how = f"planform {planform.name!r} given by the caller"
     return Case(
-        name=name or folder.name, time=time, wings=tuple(wings), density=1.0, wing_length=1.0,
+        name=name or folder.name, time=kin[:, 0], wings=wings, density=1.0, wing_length=1.0,
         mean_chord=planform.area / 1.0, frequency=1.0, vertical=vertical,
-        planform=planform, power=tables["power"][1][:, 1], mirror=mirror,
+        planform=planform, power=tables["power"][1][:, 1], mirror=frames.mirror,
         source=f"WABBIT run {folder} (GPL-3.0, adaptive-cfd/QSM-insects); {how}; {why}")
 
 
-def vertical_from_params(ini, params: Path) -> tuple[np.ndarray, str]:
-    """(vertical unit vector, explanation) from ``[Insects] gravity``,
-    ``gravity_x``, ``gravity_y`` of a tethered run (rule: module docstring)."""
+def vertical_from_params(ini: Ini, params: Path) -> tuple[np.ndarray, str]:
+    """The vertical of a tethered run from its gravity fields.
+
+    Parameters
+    ----------
+    ini : Ini
+        The run's PARAMS.ini (:func:`read_ini`).
+    params : Path
+        Its path, for messages.
+
+    Returns
+    -------
+    vertical : ndarray, shape (3,)
+        Unit vector against gravity, lab frame: always +z (rule: module
+        docstring).
+    explanation : str
+        Which case of the rule applied (goes into ``Case.source``).
+
+    Raises
+    ------
+    InputError
+        If ``[Insects] gravity_x``, ``gravity_y`` or ``gravity`` is not a
+        finite number, or the gravity vector is off the lab z axis.
+    """
     g = np.zeros(3)
     for i, key in enumerate(("gravity_x", "gravity_y", "gravity")):
         text = ini.get("Insects", key, fallback="0")
@@ -584,27 +700,43 @@ def vertical_from_params(ini, params: Path) -> tuple[np.ndarray, str]:
                                         f"{sign})")
 
 
-def _freeze(case: Case) -> Case:
-    for w in case.wings:
-        for key in ("rotation", "angular_velocity", "angular_acceleration", "feathering_rate",
-                    "feathering_acceleration", "pivot_velocity", "pivot_acceleration", "force",
-                    "moment", "power"):
-            getattr(w, key).setflags(write=False)
-    for a in (case.time, case.power, case.vertical, case.mirror):
-        a.setflags(write=False)
-    return case
-
-
 @cache
 def builtin_case(name: str) -> Case:
-    """One of :data:`BUILTIN_CASES`, read from the bundled data (cached; arrays read-only)."""
+    """One of the bundled WABBIT cases.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`BUILTIN_CASES`.
+
+    Returns
+    -------
+    Case
+        Read from ``mjflap/data/wabbit/<name>`` (cached; arrays read-only).
+
+    Raises
+    ------
+    InputError
+        If ``name`` is not a built-in case.
+    """
     if name not in BUILTIN_CASES:
         raise InputError(f"unknown built-in case {name!r}; built-in cases: "
                          f"{', '.join(BUILTIN_CASES)}")
-    return _freeze(load_wabbit(DATA_DIR / name, name=name))
+    return load_wabbit(DATA_DIR / name, name=name).read_only()
 
 
 def is_wabbit_folder(path: str | Path) -> bool:
-    """True if ``path`` is a folder with kinematics.t and PARAMS.ini."""
+    """Whether a path is a WABBIT run folder.
+
+    Parameters
+    ----------
+    path : str or Path
+        Candidate folder.
+
+    Returns
+    -------
+    bool
+        True if ``path`` is a folder with ``kinematics.t`` and ``PARAMS.ini``.
+    """
     p = Path(path)
     return p.is_dir() and (p / "kinematics.t").is_file() and (p / "PARAMS.ini").is_file()
