@@ -30,6 +30,18 @@ from mjflap.core.regressors import (
 )
 from mjflap.errors import InputError, RankDeficiencyError
 
+__all__ = [
+    "RANK_TOLERANCE",
+    "SAMPLES_PER_CYCLE",
+    "FitResult",
+    "PreparedCase",
+    "check_finite",
+    "fit",
+    "fit_cases",
+    "prepare",
+    "solve",
+]
+
 SAMPLES_PER_CYCLE = 1000
 #: singular values below this fraction of the largest count as zero
 RANK_TOLERANCE = 1e-9
@@ -37,12 +49,36 @@ RANK_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class PreparedCase:
-    """A case on a uniform grid with its regressors (unknowns: dimensionless coefficients).
+    """A case on a uniform grid with its regressors (eq 2.9-2.13).
 
-    force_design (M, 9), force_target (M,): normalised wing-frame rows (x, y, z
-    per sample and wing); torque_design (M, 18), torque_target (M,); vertical
-    (n, 9) and power (n, 18): rows giving the total vertical force [N] and
-    aerodynamic power [W] per sample; vertical_truth, power_truth (n,).
+    The unknowns are the dimensionless coefficients
+    (:attr:`~mjflap.core.coefficients.CoefficientSet.nondimensional`).
+
+    Parameters
+    ----------
+    name : str
+        The case's name.
+    time : ndarray, shape (n,)
+        Uniform sample times [s].
+    force_design : ndarray, shape (M, 9)
+        Normalised wing-frame force rows (x, y, z per sample and wing),
+        divided by rho U^2 c_m^2 (eq 2.9-2.10).
+    force_target : ndarray, shape (M,)
+        The high-fidelity wing-frame force components, same normalisation.
+    torque_design : ndarray, shape (M, 18)
+        Torque rows divided by rho U^2 c_m^3 (eq 2.11-2.13).
+    torque_target : ndarray, shape (M,)
+        The high-fidelity wing-frame moment components, same normalisation.
+    vertical : ndarray, shape (n, 9)
+        Rows giving the total vertical force [N] per sample (all wings).
+    power : ndarray, shape (n, 18)
+        Rows giving the total aerodynamic power [W] per sample (eq 2.14).
+    vertical_truth : ndarray, shape (n,)
+        The case's total vertical force [N].
+    power_truth : ndarray, shape (n,)
+        The case's total aerodynamic power [W].
+    case : Case
+        The case after the skipped cycles.
     """
 
     name: str
@@ -64,6 +100,7 @@ class PreparedCase:
 
     @property
     def mean_power(self) -> np.ndarray:
+        """(18,) rows of the cycle-mean aerodynamic power."""
         return self.power.mean(0)
 
 
@@ -124,7 +161,32 @@ def check_finite(case: Case) -> None:
 
 def prepare(case: Case, *, skip_cycles: int = 0,
             samples_per_cycle: int = SAMPLES_PER_CYCLE) -> PreparedCase:
-    """Regressors and targets of ``case`` from wingbeat ``skip_cycles + 1`` on."""
+    """Regressors and targets of a case (eq 2.9-2.13, §2.2).
+
+    The case is resampled to ``samples_per_cycle`` points per wingbeat (linear
+    interpolation), forces normalised by rho U^2 c_m^2 and torques by
+    rho U^2 c_m^3 (U: mean wing-tip speed, c_m: mean chord).
+
+    Parameters
+    ----------
+    case : Case
+        The high-fidelity case.
+    skip_cycles : int, optional
+        Wingbeats dropped at the start (the impulsive start).
+    samples_per_cycle : int, optional
+        Uniform samples per wingbeat.
+
+    Returns
+    -------
+    PreparedCase
+        From wingbeat ``skip_cycles + 1`` on.
+
+    Raises
+    ------
+    InputError
+        If the data hold NaN/inf (:func:`check_finite`) or less than half a
+        wingbeat is left.
+    """
     check_finite(case)
     if skip_cycles:
         case = case.cycles_between(skip_cycles + 1)
@@ -171,7 +233,21 @@ def prepare(case: Case, *, skip_cycles: int = 0,
 
 @dataclass(frozen=True)
 class FitResult:
-    """Dimensionless coefficients (9 + 18) with residual diagnostics."""
+    """The result of a CIQSM fit.
+
+    Parameters
+    ----------
+    nondimensional : ndarray, shape (27,)
+        Dimensionless coefficients, l_f (9) then l_t (18).
+    force_residual_rms : float
+        RMS residual of the normalised force rows.
+    torque_residual_rms : float
+        RMS residual of the normalised torque rows.
+    force_condition : float
+        Condition number of the column-equilibrated force design.
+    torque_condition : float
+        Condition number of the column-equilibrated torque design.
+    """
 
     nondimensional: np.ndarray
     force_residual_rms: float
@@ -212,7 +288,25 @@ def solve(design: np.ndarray, target: np.ndarray, names: tuple[str, ...]
 
 
 def fit(prepared: list[PreparedCase]) -> FitResult:
-    """Least-squares dimensionless coefficients from prepared cases (eq 2.10)."""
+    """Least-squares dimensionless coefficients from prepared cases (eq 2.10, 2.13).
+
+    Parameters
+    ----------
+    prepared : list of PreparedCase
+        The cases, stacked.
+
+    Returns
+    -------
+    FitResult
+        Coefficients and residual diagnostics.
+
+    Raises
+    ------
+    InputError
+        If no case is given or the data are not finite.
+    RankDeficiencyError
+        If the data cannot identify some coefficients (named).
+    """
     if not prepared:
         raise InputError("fit: no cases given")
     cf, rf, kf = solve(np.concatenate([p.force_design for p in prepared]),
@@ -224,7 +318,30 @@ def fit(prepared: list[PreparedCase]) -> FitResult:
 
 def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm"
               ) -> CoefficientSet:
-    """Fit a CIQSM coefficient set to ``cases`` (dimensional for the first case's wing)."""
+    """Fit a CIQSM coefficient set to cases (eq 2.9-2.13).
+
+    Parameters
+    ----------
+    cases : list of Case
+        The high-fidelity cases.
+    skip_cycles : int, optional
+        Wingbeats dropped at the start of every case.
+    name : str, optional
+        Name of the set.
+
+    Returns
+    -------
+    CoefficientSet
+        ``kind="ciqsm"``, dimensional for the first case's planform and
+        density; ``meta`` records the cases, residuals and condition numbers.
+
+    Raises
+    ------
+    InputError
+        If a case is bad.
+    RankDeficiencyError
+        If the cases cannot identify some coefficients.
+    """
     prepared = [prepare(c, skip_cycles=skip_cycles) for c in cases]
     res = fit(prepared)
     ref = cases[0]

@@ -18,9 +18,34 @@ from mjflap.cases.fitting import PreparedCase, fit
 from mjflap.core.coefficients import CoefficientSet, bem
 from mjflap.errors import InputError
 
+__all__ = [
+    "CaseScore",
+    "SubsamplingResult",
+    "bem_nondimensional",
+    "pcc",
+    "plot_subsampling",
+    "score_case",
+    "subsample",
+    "summary",
+    "validate",
+]
+
 
 def pcc(a: np.ndarray, b: np.ndarray) -> float:
-    """Pearson correlation coefficient, eq 2.15b."""
+    """Pearson correlation coefficient of two series (eq 2.15b).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n,)
+        Predicted series.
+    b : ndarray, shape (n,)
+        Reference series.
+
+    Returns
+    -------
+    float
+        The correlation in [-1, 1]; NaN when either series is constant.
+    """
     a = a - a.mean()
     b = b - b.mean()
     den = np.sqrt(np.sum(a * a) * np.sum(b * b))
@@ -29,6 +54,26 @@ def pcc(a: np.ndarray, b: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class CaseScore:
+    """How one model predicts one case (eq 2.15).
+
+    Parameters
+    ----------
+    name : str
+        The case.
+    mean_vertical_force : float
+        Predicted cycle-mean vertical force [N].
+    mean_vertical_force_truth : float
+        High-fidelity cycle-mean vertical force [N].
+    mean_power : float
+        Predicted cycle-mean aerodynamic power [W].
+    mean_power_truth : float
+        High-fidelity cycle-mean aerodynamic power [W].
+    force_pcc : float
+        eq 2.15b PCC of the instantaneous vertical force.
+    power_pcc : float
+        eq 2.15b PCC of the instantaneous power.
+    """
+
     name: str
     mean_vertical_force: float
     mean_vertical_force_truth: float
@@ -39,16 +84,31 @@ class CaseScore:
 
     @property
     def force_error(self) -> float:
+        """Signed eq 2.15a relative error of the mean vertical force (fraction)."""
         return (self.mean_vertical_force - self.mean_vertical_force_truth) / abs(
             self.mean_vertical_force_truth)
 
     @property
     def power_error(self) -> float:
+        """Signed eq 2.15a relative error of the mean power (fraction)."""
         return (self.mean_power - self.mean_power_truth) / abs(self.mean_power_truth)
 
 
 def score_case(p: PreparedCase, nondimensional: np.ndarray) -> CaseScore:
-    """Predict one prepared case with dimensionless coefficients (27,)."""
+    """Predict one prepared case with dimensionless coefficients.
+
+    Parameters
+    ----------
+    p : PreparedCase
+        The case.
+    nondimensional : ndarray, shape (27,)
+        Dimensionless l_f (9) and l_t (18).
+
+    Returns
+    -------
+    CaseScore
+        Cycle means and eq 2.15b PCCs of vertical force [N] and power [W].
+    """
     vert = p.vertical @ nondimensional[:9]
     power = p.power @ nondimensional[9:]
     return CaseScore(p.name, float(vert.mean()), float(p.vertical_truth.mean()),
@@ -57,7 +117,20 @@ def score_case(p: PreparedCase, nondimensional: np.ndarray) -> CaseScore:
 
 
 def summary(scores: list[CaseScore]) -> dict:
-    """The JSON block of one model: eq 2.15 aggregates and per-case numbers."""
+    """The JSON block of one model: eq 2.15 aggregates and per-case numbers.
+
+    Parameters
+    ----------
+    scores : list of CaseScore
+        One per judged case.
+
+    Returns
+    -------
+    dict
+        ``force_error``, ``power_error`` (eq 2.15a, mean of the absolute
+        values), ``force_pcc``, ``power_pcc`` (eq 2.15b, means) and
+        ``cases`` (signed per-case numbers).
+    """
     return {
         "force_error": float(np.mean([abs(s.force_error) for s in scores])),
         "power_error": float(np.mean([abs(s.power_error) for s in scores])),
@@ -73,15 +146,39 @@ def summary(scores: list[CaseScore]) -> dict:
 
 
 def bem_nondimensional(p: PreparedCase) -> np.ndarray:
-    """Dimensionless BEM coefficients for a prepared case's own wing."""
+    """Dimensionless BEM coefficients for a prepared case's own wing.
+
+    Parameters
+    ----------
+    p : PreparedCase
+        The case (its planform and density).
+
+    Returns
+    -------
+    ndarray, shape (27,)
+        :func:`mjflap.core.coefficients.bem` made dimensionless.
+    """
     cs: CoefficientSet = bem(p.case.planform, p.case.density)
     return cs.nondimensional
 
 
 def validate(fit_cases: list[PreparedCase], predict_cases: list[PreparedCase] | None = None
              ) -> dict:
-    """Fit CIQSM on ``fit_cases``, judge on ``predict_cases`` (default: the fit cases);
-    BEM judged on the same cases. Returns ``{"ciqsm": {...}, "bem": {...}}``."""
+    """Fit the CIQSM on some cases and judge it and the BEM on others (§2.4).
+
+    Parameters
+    ----------
+    fit_cases : list of PreparedCase
+        The cases fitted (eq 2.9-2.13).
+    predict_cases : list of PreparedCase or None, optional
+        The cases judged (eq 2.15); default the fit cases.
+
+    Returns
+    -------
+    dict
+        ``{"ciqsm": summary, "bem": summary}`` (:func:`summary`); the CIQSM
+        block adds ``fit_cases`` and the 27 dimensionless ``coefficients``.
+    """
     judge = predict_cases or fit_cases
     res = fit(fit_cases)
     ciqsm = [score_case(p, res.nondimensional) for p in judge]
@@ -99,7 +196,29 @@ def validate(fit_cases: list[PreparedCase], predict_cases: list[PreparedCase] | 
 
 @dataclass(frozen=True)
 class SubsamplingResult:
-    """Per subset size K: (trials,) arrays of eq 2.15 metrics over the held-out cases."""
+    """The fig 9 sub-sampling metrics per subset size K.
+
+    Parameters
+    ----------
+    sizes : tuple of int
+        The subset sizes K.
+    force_error : dict of int to ndarray
+        Per K, (trials,) eq 2.15a mean absolute error of the mean vertical
+        force over the held-out cases (NaN: rank-deficient trial).
+    power_error : dict of int to ndarray
+        Per K, the same for the mean power.
+    force_pcc : dict of int to ndarray
+        Per K, (trials,) eq 2.15b PCC of the held-out cases' mean vertical
+        forces.
+    power_pcc : dict of int to ndarray
+        Per K, the same for the mean power.
+    bem : dict
+        The BEM's eq 2.15 aggregates over all cases (the reference lines).
+    rank_deficient : dict of int to int, optional
+        Per K, trials whose subset could not identify the coefficients (a
+        singular 9x9 force or 18x18 torque normal system: NaN metrics, left
+        out of the quartiles).
+    """
 
     sizes: tuple[int, ...]
     force_error: dict[int, np.ndarray]
@@ -107,14 +226,18 @@ class SubsamplingResult:
     force_pcc: dict[int, np.ndarray]
     power_pcc: dict[int, np.ndarray]
     bem: dict[str, float]
-    #: per K: trials whose K-subset could not identify the coefficients (a
-    #: singular 9x9 force or 18x18 torque normal system: NaN metrics, left out
-    #: of the quartiles)
     rank_deficient: dict[int, int] = field(default_factory=dict)
 
     def quartiles(self) -> dict:
-        """Per K (str): each metric's {"q25", "median", "q75"} over the trials that
-        could be fitted, plus "trials" and "rank_deficient_trials" (NaN rows)."""
+        """Quartiles of each metric per subset size.
+
+        Returns
+        -------
+        dict
+            Per K (as str): each metric's ``{"q25", "median", "q75"}`` over
+            the trials that could be fitted, plus ``"trials"`` and
+            ``"rank_deficient_trials"`` (NaN rows).
+        """
         out = {}
         for k in self.sizes:
             row: dict = {}
@@ -156,12 +279,36 @@ def _solve_batched(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 def subsample(cases: list[PreparedCase], sizes: list[int], trials: int, seed: int = 0,
               chunk: int = 20000) -> SubsamplingResult:
-    """Fig 9 protocol: for each K in ``sizes``, ``trials`` random K-subsets fit the
-    CIQSM and predict the remaining cases; per trial eq 2.15a mean errors and
-    eq 2.15b PCC of the cycle means across the held-out cases.
+    """The fig 9 sub-sampling protocol.
 
-    Per-case normal matrices are cached; a trial only sums K of them and solves
-    a 9x9 and an 18x18 system, batched.
+    For each K in ``sizes``, ``trials`` random K-subsets fit the CIQSM and
+    predict the remaining cases; per trial the eq 2.15a mean errors and the
+    eq 2.15b PCC of the cycle means across the held-out cases. Per-case normal
+    matrices are cached; a trial only sums K of them and solves a 9x9 and an
+    18x18 system (Jacobi-equilibrated Cholesky), batched.
+
+    Parameters
+    ----------
+    cases : list of PreparedCase
+        All cases (n).
+    sizes : list of int
+        Subset sizes K, each in 1 .. n - 2.
+    trials : int
+        Random subsets per K.
+    seed : int, optional
+        Seed of :func:`numpy.random.default_rng`.
+    chunk : int, optional
+        Trials solved per batch (memory bound).
+
+    Returns
+    -------
+    SubsamplingResult
+        The metrics per K and the BEM reference.
+
+    Raises
+    ------
+    InputError
+        If a subset size is out of range.
     """
     n = len(cases)
     if any(k < 1 or k >= n - 1 for k in sizes):
@@ -226,7 +373,15 @@ def _masked_pcc(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> np.nda
 
 
 def plot_subsampling(result: SubsamplingResult, path: str) -> None:
-    """Histograms of the four fig 9 metrics per subset size, BEM as vertical lines."""
+    """Histograms of the four fig 9 metrics per subset size, BEM as vertical lines.
+
+    Parameters
+    ----------
+    result : SubsamplingResult
+        From :func:`subsample`.
+    path : str
+        PNG file to write (matplotlib, Agg backend).
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -26,11 +26,25 @@ PAPER_MIRROR = np.diag([-1.0, 1.0, 1.0])
 
 @dataclass(frozen=True)
 class AeroResult:
-    """Aerodynamic loads of one wing (or a sum of wings), N samples.
+    """Aerodynamic loads of one wing (or a sum of wings) over N samples.
 
-    force, torque: (N, 3) in the frame of the rotation given (global) [N, N m],
-    torque about the pivot; power: (N,) [W]; *_terms: the same split into the
-    five eq 2.3 terms along axis 1, in :data:`GROUP_NAMES` order.
+    ``a + b`` sums two results field by field.
+
+    Parameters
+    ----------
+    force : ndarray, shape (N, 3)
+        Force (eq 2.7) in the frame the rotation maps to (global) [N].
+    torque : ndarray, shape (N, 3)
+        Torque about the pivot (eq 2.13), same frame [N m].
+    power : ndarray, shape (N,)
+        Aerodynamic power (eq 2.14) [W], positive when the wing works on the air.
+    force_terms : ndarray, shape (N, 5, 3)
+        ``force`` split into the five eq 2.3 terms, :data:`GROUP_NAMES` order
+        (tc, td, rc, am, rd) [N].
+    torque_terms : ndarray, shape (N, 5, 3)
+        ``torque`` split likewise [N m].
+    power_terms : ndarray, shape (N, 5)
+        ``power`` split likewise [W].
     """
 
     force: np.ndarray
@@ -44,11 +58,29 @@ class AeroResult:
         return AeroResult(*(a + b for a, b in zip(self.astuple(), other.astuple(), strict=True)))
 
     def astuple(self) -> tuple[np.ndarray, ...]:
+        """The six fields in declaration order.
+
+        Returns
+        -------
+        tuple of ndarray
+            (force, torque, power, force_terms, torque_terms, power_terms).
+        """
         return (self.force, self.torque, self.power, self.force_terms, self.torque_terms,
                 self.power_terms)
 
     def mirrored(self, mirror: np.ndarray) -> AeroResult:
-        """Loads of the mirror-image wing: forces S F, torques (pseudovectors) -S T."""
+        """Loads of the mirror-image wing.
+
+        Parameters
+        ----------
+        mirror : ndarray, shape (3, 3)
+            The reflection S (e.g. :data:`PAPER_MIRROR`, X -> -X).
+
+        Returns
+        -------
+        AeroResult
+            Forces ``S F``, torques (pseudovectors) ``-S T``, power unchanged.
+        """
         m = np.asarray(mirror, float)
         if np.count_nonzero(m - np.diag(np.diag(m))) == 0:  # diagonal reflection: scale axes
             d = np.diag(m)
@@ -58,8 +90,19 @@ class AeroResult:
                           self.force_terms @ m.T, -self.torque_terms @ m.T, self.power_terms)
 
     def with_mirror_image(self, mirror: np.ndarray) -> AeroResult:
-        """This wing plus its mirror image (``self + self.mirrored(mirror)``), one
-        product per field for a diagonal reflection."""
+        """This wing plus its mirror image.
+
+        Parameters
+        ----------
+        mirror : ndarray, shape (3, 3)
+            The reflection S.
+
+        Returns
+        -------
+        AeroResult
+            ``self + self.mirrored(mirror)``, one product per field for a
+            diagonal reflection.
+        """
         m = np.asarray(mirror, float)
         if np.count_nonzero(m - np.diag(np.diag(m))):
             return self + self.mirrored(m)
@@ -68,7 +111,18 @@ class AeroResult:
                           self.force_terms * f, self.torque_terms * t, 2.0 * self.power_terms)
 
     def term(self, name: str) -> AeroResult:
-        """Only the contribution of one eq 2.3 term (``tc``, ``td``, ``rc``, ``am``, ``rd``)."""
+        """Only the contribution of one eq 2.3 term.
+
+        Parameters
+        ----------
+        name : str
+            ``"tc"``, ``"td"``, ``"rc"``, ``"am"`` or ``"rd"`` (:data:`GROUP_NAMES`).
+
+        Returns
+        -------
+        AeroResult
+            That term's loads, with a single-term split.
+        """
         i = GROUP_NAMES.index(name)
         return AeroResult(self.force_terms[:, i], self.torque_terms[:, i],
                           self.power_terms[:, i], self.force_terms[:, i:i + 1],
@@ -88,10 +142,33 @@ def evaluate(
 ) -> AeroResult:
     """Quasi-steady loads of one wing (eq 2.3-2.14).
 
-    rotation: (N, 3, 3) T_w-g; angular_velocity / _acceleration: (N, 3) wing
-    frame [rad/s, rad/s^2]; feathering_rate / _acceleration (N,); pivot
-    velocity relative to the air and pivot acceleration (N, 3) wing frame, None
-    when the pivot is at rest in still air.
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        l_f and l_t (BEM or CIQSM).
+    rotation : ndarray, shape (N, 3, 3)
+        ``T_w-g`` of eq 2.1, wing frame -> global frame.
+    angular_velocity : ndarray, shape (N, 3)
+        Wing frame [rad/s] (eq 2.2).
+    angular_acceleration : ndarray, shape (N, 3)
+        Wing frame [rad/s^2].
+    feathering_rate : ndarray, shape (N,)
+        d alpha / dt [rad/s].
+    feathering_acceleration : ndarray, shape (N,)
+        d^2 alpha / dt^2 [rad/s^2].
+    pivot_velocity : ndarray, shape (N, 3), optional
+        Pivot velocity relative to the air, wing frame [m/s]; None: at rest
+        in still air.
+    pivot_acceleration : ndarray, shape (N, 3), optional
+        Pivot acceleration, wing frame [m/s^2]; None: zero.
+    weights : StripWeights or None, optional
+        Strip weights of the planform; default ``coeffs.strip_weights``.
+
+    Returns
+    -------
+    AeroResult
+        Force and torque about the pivot in the global frame [N, N m], power
+        [W], with the eq 2.3 split.
     """
     w = weights or coeffs.strip_weights
     force_terms, torque_terms, power_terms, force, torque, power = loads(
@@ -103,11 +180,26 @@ def evaluate(
 
 def evaluate_state(coeffs: CoefficientSet, state: KinematicState,
                    mirror: np.ndarray | None = None) -> AeroResult:
-    """Loads of a right wing following ``state``, pivot at rest in still air
-    (computed from the eq 2.1 angles in one compiled pass; tested equal to
-    :func:`evaluate` of the state's rotation and angular velocities). With a
-    diagonal ``mirror``, the wing plus its mirror image (as
-    :meth:`AeroResult.with_mirror_image`)."""
+    """Loads of a right wing following a kinematic state, pivot at rest in still air.
+
+    Computed from the eq 2.1 angles in one compiled pass (tested equal to
+    :func:`evaluate` of the state's rotation and angular velocities).
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        l_f and l_t.
+    state : KinematicState
+        Sampled eq 2.1 angles, rates and accelerations.
+    mirror : ndarray, shape (3, 3), optional
+        With a reflection, the wing plus its mirror image (as
+        :meth:`AeroResult.with_mirror_image`).
+
+    Returns
+    -------
+    AeroResult
+        Global frame [N, N m, W], eq 2.7, 2.13, 2.14.
+    """
     d = None
     if mirror is not None:
         m = np.asarray(mirror, float)
@@ -126,9 +218,25 @@ def tethered(coeffs: CoefficientSet, kinematics: WingKinematics, samples: int = 
              left: WingKinematics | None = None) -> tuple[np.ndarray, AeroResult]:
     """Both wings of a tethered insect in still air over one wingbeat.
 
-    The left wing is the mirror image (X -> -X in the paper frame) of a right
-    wing following ``left`` (default: the same kinematics). Returns the sample
-    times [s] and the summed loads (torques about each wing's own pivot summed).
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        l_f and l_t.
+    kinematics : WingKinematics
+        The right wing's motion.
+    samples : int, optional
+        Samples over the wingbeat.
+    left : WingKinematics or None, optional
+        The left wing is the mirror image (X -> -X in the paper frame) of a
+        right wing following ``left``; default the same kinematics.
+
+    Returns
+    -------
+    time : ndarray, shape (samples,)
+        Sample times [s].
+    loads : AeroResult
+        Summed loads of both wings, global frame (torques about each wing's
+        own pivot summed) [N, N m, W].
     """
     state = kinematics.sample(samples)
     if left is None:

@@ -29,6 +29,20 @@ from mjflap.core.regressors import FORCE_TERMS, TORQUE_TERMS, StripWeights
 from mjflap.core.wing import Planform
 from mjflap.errors import InputError
 
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "BEMParameters",
+    "CoefficientSet",
+    "bem",
+    "builtin_names",
+    "dickinson_cd",
+    "dickinson_cl",
+    "eq25_fit_of_dickinson",
+    "load",
+    "shape_scales",
+]
+
 FORMAT = "mjflap-coefficients"
 FORMAT_VERSION = 1
 
@@ -39,28 +53,64 @@ FORMAT_VERSION = 1
 
 
 def dickinson_cl(aoa: np.ndarray) -> np.ndarray:
-    """Revolving-wing lift coefficient, Dickinson, Lehmann & Sane (1999), fig 3:
-    C_L = 0.225 + 1.58 sin(2.13 a - 7.20 deg), a in degrees."""
+    """Revolving-wing lift coefficient of Dickinson, Lehmann & Sane (1999), fig 3.
+
+    Parameters
+    ----------
+    aoa : ndarray
+        Angle of attack [rad].
+
+    Returns
+    -------
+    ndarray
+        ``C_L = 0.225 + 1.58 sin(2.13 a - 7.20 deg)``, a in degrees.
+    """
     a = np.degrees(aoa)
     return 0.225 + 1.58 * np.sin(np.radians(2.13 * a - 7.20))
 
 
 def dickinson_cd(aoa: np.ndarray) -> np.ndarray:
-    """Revolving-wing drag coefficient, Dickinson et al. (1999):
-    C_D = 1.92 - 1.55 cos(2.04 a - 9.82 deg), a in degrees."""
+    """Revolving-wing drag coefficient of Dickinson, Lehmann & Sane (1999).
+
+    Parameters
+    ----------
+    aoa : ndarray
+        Angle of attack [rad].
+
+    Returns
+    -------
+    ndarray
+        ``C_D = 1.92 - 1.55 cos(2.04 a - 9.82 deg)``, a in degrees.
+    """
     a = np.degrees(aoa)
     return 1.92 - 1.55 * np.cos(np.radians(2.04 * a - 9.82))
 
 
 @dataclass(frozen=True, kw_only=True)
 class BEMParameters:
-    """Coefficients of eq 2.5 and §2.4 (dimensionless).
+    """The dimensionless aerodynamic coefficients of the BEM (eq 2.5, §2.4).
 
-    C_L = cl1 (AoA^3 - pi/2 AoA^2) + cl2 (AoA^2 - pi/2 AoA); C_D = cd_min cos^2 +
-    cd_max sin^2; c_rl rotational lift (Zheng, Hedrick & Mittal 2013: 0.55);
-    c_rd rotational drag (the maximum C_D, §2.4); chordwise centre of pressure
-    x_cp / c = cop_offset + cop_slope * AoA / pi from the leading edge (Dickson,
-    Straw & Dickinson 2008).
+    Parameters
+    ----------
+    cl1 : float
+        Cubic lift coefficient: ``C_L = cl1 (AoA^3 - pi/2 AoA^2) + cl2 (AoA^2 - pi/2 AoA)``.
+    cl2 : float
+        Quadratic lift coefficient.
+    cd_min : float
+        ``C_D = cd_min cos^2 AoA + cd_max sin^2 AoA``.
+    cd_max : float
+        Drag coefficient at AoA = 90 deg.
+    c_rl : float, optional
+        Rotational lift coefficient (Zheng, Hedrick & Mittal 2013: 0.55).
+    c_rd : float or None, optional
+        Rotational drag coefficient; None: ``cd_max`` (§2.4).
+    cop_offset : float, optional
+        Chordwise centre of pressure ``x_cp / c = cop_offset + cop_slope AoA / pi``
+        from the leading edge (Dickson, Straw & Dickinson 2008).
+    cop_slope : float, optional
+        Its slope.
+    source : str, optional
+        Provenance.
     """
 
     cl1: float
@@ -74,22 +124,54 @@ class BEMParameters:
     source: str = ""
 
     def lift(self, aoa: np.ndarray) -> np.ndarray:
+        """Translational lift coefficient of eq 2.5.
+
+        Parameters
+        ----------
+        aoa : ndarray
+            Angle of attack [rad], in [0, pi/2].
+
+        Returns
+        -------
+        ndarray
+            ``C_L(AoA)`` (dimensionless).
+        """
         return self.cl1 * (aoa**3 - math.pi / 2 * aoa**2) + self.cl2 * (aoa**2 - math.pi / 2 * aoa)
 
     def drag(self, aoa: np.ndarray) -> np.ndarray:
+        """Translational drag coefficient of eq 2.5.
+
+        Parameters
+        ----------
+        aoa : ndarray
+            Angle of attack [rad], in [0, pi/2].
+
+        Returns
+        -------
+        ndarray
+            ``C_D(AoA)`` (dimensionless).
+        """
         return self.cd_min * np.cos(aoa) ** 2 + self.cd_max * np.sin(aoa) ** 2
 
     @property
     def rotational_drag(self) -> float:
+        """C_RD: ``c_rd``, or ``cd_max`` when it is None (§2.4)."""
         return self.cd_max if self.c_rd is None else self.c_rd
 
 
 def eq25_fit_of_dickinson() -> BEMParameters:
-    """Eq 2.5 forms fitted (least squares, AoA 0-90 deg) to Dickinson et al. (1999).
+    """The eq 2.5 forms fitted to Dickinson et al. (1999).
 
-    Usherwood & Ellington (2002)'s hawkmoth curves, which the paper used, are
-    not available to this project in numeric form; Dickinson et al. (1999) is
-    the documented alternative (see README).
+    Least squares over AoA 0-90 deg. Usherwood & Ellington (2002)'s hawkmoth
+    curves, which the paper used, are not available to this project in
+    numeric form; Dickinson et al. (1999) is the documented alternative (see
+    README).
+
+    Returns
+    -------
+    BEMParameters
+        cl1, cl2, cd_min, cd_max fitted; C_RL = 0.55, C_RD = C_D,max, Dickson
+        centre of pressure.
     """
     aoa = np.linspace(0.0, math.pi / 2, 181)
     basis_l = np.stack([aoa**3 - math.pi / 2 * aoa**2, aoa**2 - math.pi / 2 * aoa], 1)
@@ -114,9 +196,21 @@ def _edge_moment(planform: Planform, power: int) -> np.ndarray:
 
 
 def shape_scales(planform: Planform) -> np.ndarray:
-    """Positive BEM shape integral multiplying each of the 27 coefficients, (27,).
+    """The positive BEM shape integral that multiplies each coefficient (eq 2.4).
 
-    Order: FORCE_TERMS, then TORQUE_TERMS (tt_*, rt_*). Units m^k.
+    ``coefficient / (density * scale)`` is the dimensionless coefficient
+    (:attr:`CoefficientSet.nondimensional`).
+
+    Parameters
+    ----------
+    planform : Planform
+        The wing.
+
+    Returns
+    -------
+    ndarray, shape (27,)
+        In the order FORCE_TERMS (9), then TORQUE_TERMS (tt_* 9, rt_* 9);
+        units m^k (k = 4 for the translational force terms, ...).
     """
     r, c, dr = planform.r, planform.chord, planform.dr
     s = lambda f: float(np.sum(f * dr))  # noqa: E731
@@ -140,11 +234,34 @@ def shape_scales(planform: Planform) -> np.ndarray:
 
 @dataclass(frozen=True, kw_only=True)
 class CoefficientSet:
-    """l_f (9) and l_t (18) for one planform and density, SI units.
+    """Coefficient vectors l_f (eq 2.8) and l_t (eq 2.13) for one wing and density.
 
-    force: (9,) [kg/m * m^k: N per regressor unit]; torque: (18,); density
-    [kg/m^3]; planform: the wing the set applies to; kind: "bem" | "ciqsm";
-    meta: provenance (source cases, residuals, rank, ...), JSON-serialisable.
+    Validated on construction (shapes, finite values, density > 0).
+
+    Parameters
+    ----------
+    name : str
+        Set name (e.g. ``"bem"``, ``"ciqsm-musca"``).
+    kind : str
+        ``"bem"`` or ``"ciqsm"``.
+    force : ndarray, shape (9,)
+        l_f in :data:`~mjflap.core.regressors.FORCE_TERMS` order [N per unit
+        of the eq 2.6 regressor].
+    torque : ndarray, shape (18,)
+        l_t in :data:`~mjflap.core.regressors.TORQUE_TERMS` order [N m per
+        unit of the eq 2.12 regressor].
+    density : float
+        Air density [kg/m^3].
+    planform : Planform
+        The wing the set applies to.
+    meta : dict, optional
+        Provenance (source cases, residuals, ...), JSON-serialisable.
+
+    Raises
+    ------
+    InputError
+        If the shapes are wrong, a coefficient is not finite or the density
+        is not positive.
     """
 
     name: str
@@ -184,7 +301,21 @@ class CoefficientSet:
             self.density * shape_scales(self.planform))
 
     def rescaled(self, planform: Planform, density: float) -> CoefficientSet:
-        """The same dimensionless coefficients on another planform and density."""
+        """The same dimensionless coefficients on another wing and density.
+
+        Parameters
+        ----------
+        planform : Planform
+            The new wing.
+        density : float
+            The new air density [kg/m^3].
+
+        Returns
+        -------
+        CoefficientSet
+            ``nondimensional * density * shape_scales(planform)``; ``meta``
+            records ``rescaled_from``.
+        """
         values = self.nondimensional * density * shape_scales(planform)
         return replace(self, force=values[:9], torque=values[9:], density=density,
                        planform=planform, meta={**self.meta, "rescaled_from":
@@ -192,6 +323,15 @@ class CoefficientSet:
 
     # ---- file format -----------------------------------------------------
     def to_dict(self) -> dict:
+        """The set as the versioned JSON document (README, 'Coefficient files').
+
+        Returns
+        -------
+        dict
+            ``format``, ``version``, name, kind, units, density, the named
+            force/torque coefficients, their dimensionless values, the
+            planform strips [m] and ``meta``.
+        """
         p = self.planform
         nd = self.nondimensional
         return {
@@ -216,12 +356,48 @@ class CoefficientSet:
             "meta": self.meta,
         }
 
+    def to_json(self) -> str:
+        """The text of the versioned JSON file (README, 'Coefficient files').
+
+        Returns
+        -------
+        str
+            :meth:`to_dict` as JSON, indent 1 (what :meth:`save` writes).
+        """
+        return json.dumps(self.to_dict(), indent=1)
+
     def save(self, path: str | Path) -> None:
-        """Write the versioned JSON file (see README, 'Coefficient files')."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=1))
+        """Write the versioned JSON file (README, 'Coefficient files').
+
+        Parameters
+        ----------
+        path : str or Path
+            File to write (:meth:`to_json`).
+        """
+        Path(path).write_text(self.to_json())
 
     @classmethod
     def from_dict(cls, d: dict, origin: str = "<dict>") -> CoefficientSet:
+        """A set from its JSON document (:meth:`to_dict`).
+
+        Parameters
+        ----------
+        d : dict
+            The document.
+        origin : str, optional
+            Where it came from, for error messages and the default name.
+
+        Returns
+        -------
+        CoefficientSet
+            The set, validated.
+
+        Raises
+        ------
+        InputError
+            Naming the missing or non-numeric field, a wrong ``format`` or a
+            newer ``version``.
+        """
         def need(mapping: dict, key: str, where: str):
             if key not in mapping:
                 raise InputError(f"{origin}: missing field {where}{key!r}")
@@ -256,6 +432,23 @@ class CoefficientSet:
 
     @classmethod
     def load(cls, path: str | Path) -> CoefficientSet:
+        """A set from a JSON coefficient file.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file.
+
+        Returns
+        -------
+        CoefficientSet
+            As :meth:`from_dict`.
+
+        Raises
+        ------
+        InputError
+            If the file is missing, not JSON or not a valid set.
+        """
         path = Path(path)
         try:
             d = json.loads(path.read_text())
@@ -268,7 +461,28 @@ class CoefficientSet:
 
 def bem(planform: Planform, density: float, params: BEMParameters | None = None,
         name: str = "bem") -> CoefficientSet:
-    """The conventional BEM (eq 2.4, §2.4) in the shared regressor form."""
+    """The conventional blade-element model (eq 2.4, §2.4) in regressor form.
+
+    Force terms of eq 2.4 on chordwise blades, rotational drag on spanwise
+    blades; the Dickson centre-of-pressure rotational torque projected by
+    least squares onto the rt_tc1..rt_td2 regressors (residual in ``meta``).
+
+    Parameters
+    ----------
+    planform : Planform
+        The wing.
+    density : float
+        Air density [kg/m^3].
+    params : BEMParameters or None, optional
+        Aerodynamic coefficients; default :func:`eq25_fit_of_dickinson`.
+    name : str, optional
+        Set name.
+
+    Returns
+    -------
+    CoefficientSet
+        ``kind="bem"``, SI units.
+    """
     p = params or eq25_fit_of_dickinson()
     r, c, dr, xm = planform.r, planform.chord, planform.dr, planform.x_mid
     s = lambda f: float(np.sum(f * dr))  # noqa: E731
@@ -319,7 +533,14 @@ def _dickson_rotational_torque(planform: Planform, density: float,
 
 
 def builtin_names() -> list[str]:
-    """Names of the coefficient files shipped in mjflap/data/coefficients."""
+    """The built-in coefficient sets.
+
+    Returns
+    -------
+    list of str
+        Names of the files shipped in mjflap/data/coefficients (without
+        ``.json``), sorted.
+    """
     folder = resources.files("mjflap") / "data" / "coefficients"
     if not folder.is_dir():
         return []
@@ -328,9 +549,29 @@ def builtin_names() -> list[str]:
 
 def load(spec: str, planform: Planform | None = None, density: float | None = None
          ) -> CoefficientSet:
-    """A coefficient set by built-in name or file path; ``bem`` builds the BEM
-    for ``planform``/``density``. With ``planform`` and ``density`` given, the
-    set is rescaled onto that wing (dimensionless coefficients kept)."""
+    """A coefficient set by built-in name or file path.
+
+    Parameters
+    ----------
+    spec : str
+        ``"bem"`` (built for ``planform`` and ``density``), a built-in name
+        (:func:`builtin_names`) or a JSON file path.
+    planform : Planform or None, optional
+        The wing to carry the set to.
+    density : float or None, optional
+        The air density to carry the set to [kg/m^3].
+
+    Returns
+    -------
+    CoefficientSet
+        With both ``planform`` and ``density`` given, rescaled onto that wing
+        (dimensionless coefficients kept, :meth:`CoefficientSet.rescaled`).
+
+    Raises
+    ------
+    InputError
+        If ``spec`` is neither, or ``bem`` lacks a planform or density.
+    """
     if spec == "bem":
         if planform is None or density is None:
             raise InputError("coefficients 'bem' need a planform and an air density")

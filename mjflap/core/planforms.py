@@ -130,9 +130,23 @@ def _ini_values(text: str, key: str, source: str) -> np.ndarray:
 
 @lru_cache(maxsize=4)
 def bumblebee_outline(points: int = 8192) -> tuple[np.ndarray, np.ndarray]:
-    """Closed WABBIT bumblebee outline (x_w chordwise toward the LE, y_w spanwise) [R].
+    """The closed WABBIT bumblebee wing outline (Fourier polar curve).
 
-    ``points`` samples of theta in [-pi, pi), as WABBIT / QSM-insects evaluate it.
+    Parameters
+    ----------
+    points : int, optional
+        Samples of theta in [-pi, pi), as WABBIT / QSM-insects evaluate it.
+
+    Returns
+    -------
+    x, y : ndarray, shape (points,)
+        WABBIT wing frame: x_w chordwise toward the leading edge, y_w spanwise
+        [R]; read-only (cached).
+
+    Raises
+    ------
+    InputError
+        If the packaged ini is missing, not ``type=fourier`` or malformed.
     """
     source = "mjflap/data/wabbit/bumblebee_forward/bumblebee_wing_shape.ini"
     text = _data_file(*_BUMBLEBEE_INI).read_text()
@@ -177,10 +191,27 @@ def _chord_crossings(xc: np.ndarray, yc: np.ndarray, s: np.ndarray) -> tuple[np.
 
 
 def bumblebee_planform(strips: int = 100) -> Planform:
-    """Bumblebee wing of the WABBIT ``bumblebee_forward`` case, units of R = 1.
+    """The bumblebee wing of the WABBIT ``bumblebee_forward`` case.
 
-    r = WABBIT y_w (span from the pivot), x = WABBIT x_w (toward the leading edge);
-    the strips run from the outline's root (y_w = 0.0527) to its tip (y_w = 1.0003).
+    r = WABBIT y_w (span from the pivot), x = WABBIT x_w (toward the leading
+    edge); the strips run from the outline's root (y_w = 0.0527) to its tip
+    (y_w = 1.0003). Each strip's edges average 16 sub-samples of the outline.
+
+    Parameters
+    ----------
+    strips : int, optional
+        Number of equal strips, >= 1.
+
+    Returns
+    -------
+    Planform
+        Units of the wing length, R = 1 (area 0.3033 R^2).
+
+    Raises
+    ------
+    InputError
+        If ``strips < 1`` or the outline is not cut exactly twice by a
+        chordwise line.
     """
     if strips < 1:
         raise InputError(f"bumblebee_planform: strips must be >= 1, got {strips!r}")
@@ -233,7 +264,25 @@ def _unfilter_row(ftype: int, line: np.ndarray, prev: np.ndarray, bpp: int) -> n
 
 
 def read_png(data: bytes, source: str = "PNG") -> np.ndarray:
-    """Decode an 8-bit, non-interlaced greyscale/RGB(A) PNG to a uint8 array (H, W, C)."""
+    """Decode an 8-bit, non-interlaced greyscale/RGB(A) PNG.
+
+    Parameters
+    ----------
+    data : bytes
+        The PNG file's bytes.
+    source : str, optional
+        Name used in error messages.
+
+    Returns
+    -------
+    ndarray of uint8, shape (H, W, C)
+        Pixels, C = 1 (grey), 2 (grey + alpha), 3 (RGB) or 4 (RGBA).
+
+    Raises
+    ------
+    InputError
+        If the file is not such a PNG or is truncated or corrupt.
+    """
     if data[:8] != _PNG_SIGNATURE:
         raise InputError(f"{source}: not a PNG file (bad signature)")
     pos, header, idat = 8, None, []
@@ -280,7 +329,14 @@ def read_png(data: bytes, source: str = "PNG") -> np.ndarray:
 
 @lru_cache(maxsize=1)
 def housefly_mask() -> np.ndarray:
-    """Boolean wing mask (rows = image rows top-down, columns left-to-right)."""
+    """The housefly wing mask of the WABBIT ``musca`` cases.
+
+    Returns
+    -------
+    ndarray of bool, shape (1103, 2226)
+        Wing pixels (mean RGB > 127); rows are image rows top-down, columns
+        left to right; read-only (cached).
+    """
     case, name = _MUSCA_PNG
     image = read_png(_data_file(case, name).read_bytes(),
                      source=f"mjflap/data/wabbit/{case}/{name}")
@@ -292,10 +348,27 @@ def housefly_mask() -> np.ndarray:
 
 
 def housefly_planform(strips: int = 100) -> Planform:
-    """Housefly (Musca) wing from the WABBIT mask, units of R = 1 (assumptions: module doc).
+    """The housefly (Musca) wing, reconstructed from the WABBIT mask.
 
-    Span = image columns from the hinge (leftmost wing column) to the tip; leading edge =
-    image top; feathering axis = the image row through the hinge.
+    Span = image columns from the hinge (leftmost wing column) to the tip;
+    leading edge = image top; feathering axis = the image row through the
+    hinge (assumptions: module docstring). Strip edges are area-exact column
+    averages.
+
+    Parameters
+    ----------
+    strips : int, optional
+        Number of equal strips, >= 1.
+
+    Returns
+    -------
+    Planform
+        Units of the wing length, R = 1 (area 0.3198 R^2).
+
+    Raises
+    ------
+    InputError
+        If ``strips < 1`` or the mask is not one connected span.
     """
     if strips < 1:
         raise InputError(f"housefly_planform: strips must be >= 1, got {strips!r}")
@@ -338,7 +411,26 @@ KNOWN_PLANFORMS = {
 
 
 def planform(name: str, strips: int = 100) -> Planform:
-    """Planform by name: ``hawkmoth`` (SI units), ``bumblebee`` or ``housefly`` (R = 1)."""
+    """A named planform.
+
+    Parameters
+    ----------
+    name : str
+        ``"hawkmoth"`` (SI units [m]), ``"bumblebee"`` or ``"housefly"``
+        (units of R = 1); see :data:`KNOWN_PLANFORMS`.
+    strips : int, optional
+        Number of strips.
+
+    Returns
+    -------
+    Planform
+        The wing in the eq 2.1 wing frame.
+
+    Raises
+    ------
+    InputError
+        If ``name`` is unknown.
+    """
     try:
         factory = KNOWN_PLANFORMS[name]
     except (KeyError, TypeError):
@@ -348,7 +440,25 @@ def planform(name: str, strips: int = 100) -> Planform:
 
 
 def planform_for_wabbit(case_name: str, strips: int = 100) -> Planform:
-    """Planform of a built-in WABBIT case (folder name), in units of R = 1."""
+    """The planform of a bundled WABBIT case.
+
+    Parameters
+    ----------
+    case_name : str
+        A WABBIT case folder name, a key of :data:`WABBIT_CASES`.
+    strips : int, optional
+        Number of strips.
+
+    Returns
+    -------
+    Planform
+        In units of R = 1.
+
+    Raises
+    ------
+    InputError
+        If no planform is known for ``case_name``.
+    """
     try:
         name = WABBIT_CASES[case_name]
     except (KeyError, TypeError):

@@ -18,10 +18,47 @@ import numpy as np
 
 from mjflap.errors import InputError
 
+__all__ = [
+    "HAWKMOTH_AXIS_CHORD_FRACTION",
+    "HAWKMOTH_MEAN_CHORD",
+    "HAWKMOTH_R1",
+    "HAWKMOTH_R2",
+    "HAWKMOTH_WING_LENGTH",
+    "Planform",
+    "beta_chord",
+    "from_edges",
+    "hawkmoth_planform",
+]
+
 
 @dataclass(frozen=True, kw_only=True)
 class Planform:
-    """Strip description of a flat wing. Arrays of shape (S,), SI units [m]."""
+    """Strip (blade-element) description of a flat wing, eq 2.1 wing frame.
+
+    Validated on construction; the arrays are stored read-only.
+
+    Parameters
+    ----------
+    r : ndarray, shape (S,)
+        Strip centre radius along the feathering axis from the pivot [m], >= 0.
+    dr : ndarray, shape (S,)
+        Strip width [m], > 0.
+    x_le : ndarray, shape (S,)
+        Leading-edge chordwise position, x toward the leading edge [m].
+    x_te : ndarray, shape (S,)
+        Trailing-edge chordwise position [m], <= ``x_le``; the feathering axis
+        is x = 0.
+    name : str, optional
+        Planform name (e.g. ``"hawkmoth"``).
+    source : str, optional
+        Where the outline comes from.
+
+    Raises
+    ------
+    InputError
+        If the arrays differ in shape, are not finite, or a strip has
+        ``dr <= 0``, ``r < 0`` or ``x_le < x_te``.
+    """
 
     r: np.ndarray
     dr: np.ndarray
@@ -74,16 +111,54 @@ class Planform:
         return self.area / self.length
 
     def integral(self, r_power: int, c_power: int) -> float:
-        """int_0^R r^p c^q dr by midpoint quadrature [m^(p+q+1)] (eq 2.4 shape integrals)."""
+        """A shape integral of eq 2.4 by midpoint quadrature over the strips.
+
+        Parameters
+        ----------
+        r_power : int
+            Power p of the radius.
+        c_power : int
+            Power q of the local chord.
+
+        Returns
+        -------
+        float
+            ``int_0^R r^p c(r)^q dr`` [m^(p+q+1)].
+        """
         return float(np.sum(self.r**r_power * self.chord**c_power * self.dr))
 
     def scaled(self, factor: float, name: str | None = None) -> Planform:
-        """Geometrically similar planform, all lengths times ``factor``."""
+        """A geometrically similar planform.
+
+        Parameters
+        ----------
+        factor : float
+            Length scale factor (dimensionless).
+        name : str or None, optional
+            New name; default this planform's.
+
+        Returns
+        -------
+        Planform
+            All lengths (r, dr, x_le, x_te) times ``factor``.
+        """
         return Planform(r=self.r * factor, dr=self.dr * factor, x_le=self.x_le * factor,
                         x_te=self.x_te * factor, name=name or self.name, source=self.source)
 
     def resampled(self, strips: int) -> Planform:
-        """The same outline on ``strips`` equal strips (area-preserving per strip)."""
+        """The same outline on another number of equal strips.
+
+        Parameters
+        ----------
+        strips : int
+            Number of equal-width strips from the first strip's inner edge to
+            the tip.
+
+        Returns
+        -------
+        Planform
+            Edges linearly interpolated at the new strip centres.
+        """
         edges = np.linspace(self.r[0] - 0.5 * self.dr[0], self.length, strips + 1)
         r_fine = self.r
         le = np.interp(0.5 * (edges[1:] + edges[:-1]), r_fine, self.x_le)
@@ -102,7 +177,36 @@ def from_edges(
     name: str = "wing",
     source: str = "",
 ) -> Planform:
-    """Planform from edge functions x_le(r), x_te(r) [m] between ``root`` and ``tip`` [m]."""
+    """A planform from its edge functions, on equal strips.
+
+    Parameters
+    ----------
+    leading_edge : callable
+        ``x_le(r)`` [m] of an array of radii [m] (wing frame, x toward the
+        leading edge).
+    trailing_edge : callable
+        ``x_te(r)`` [m].
+    root : float
+        Inner edge of the first strip [m], >= 0.
+    tip : float
+        Outer edge of the last strip, the wing length R [m], > ``root``.
+    strips : int, optional
+        Number of equal strips.
+    name : str, optional
+        Planform name.
+    source : str, optional
+        Provenance.
+
+    Returns
+    -------
+    Planform
+        Strips with the edges evaluated at their centres.
+
+    Raises
+    ------
+    InputError
+        If not ``0 <= root < tip``.
+    """
     if not (0 <= root < tip):
         raise InputError(f"planform {name!r}: need 0 <= root < tip, got {root!r}, {tip!r}")
     edges = np.linspace(root, tip, strips + 1)
@@ -129,7 +233,22 @@ HAWKMOTH_AXIS_CHORD_FRACTION = 0.25
 
 
 def beta_chord(r_hat: np.ndarray, r1: float, r2: float) -> np.ndarray:
-    """Ellington (1984) beta-distribution chord shape c(r)/c_m for moments r1, r2."""
+    """Ellington's (1984) beta-distribution chord shape.
+
+    Parameters
+    ----------
+    r_hat : ndarray
+        Radius over wing length, in (0, 1).
+    r1 : float
+        Non-dimensional radius of the first moment of wing area.
+    r2 : float
+        Non-dimensional radius of the second moment of wing area.
+
+    Returns
+    -------
+    ndarray
+        ``c(r) / c_m``, same shape as ``r_hat`` (dimensionless).
+    """
     k = r1 * (1 - r1) / (r2**2 - r1**2) - 1.0
     p, q = r1 * k, (1 - r1) * k
     beta = math.gamma(p) * math.gamma(q) / math.gamma(p + q)
@@ -137,9 +256,23 @@ def beta_chord(r_hat: np.ndarray, r1: float, r2: float) -> np.ndarray:
 
 
 def hawkmoth_planform(strips: int = 100) -> Planform:
-    """Manduca sexta wing: R = 48.3 mm, mean chord 18.3 mm (Table 1), beta-distributed
-    chord with r1 = 0.44, r2 = 0.51, feathering axis at quarter chord (documented
-    approximation; see the constants above and models/README.md)."""
+    """The Manduca sexta (hawkmoth) wing, a documented approximation.
+
+    R = 48.3 mm, mean chord 18.3 mm (Nakata et al. 2015, Table 1),
+    beta-distributed chord with r1 = 0.44, r2 = 0.51 (Willmott & Ellington
+    1997a; Ellington 1984), feathering axis at quarter chord; see the constants
+    of this module and models/README.md.
+
+    Parameters
+    ----------
+    strips : int, optional
+        Number of equal strips.
+
+    Returns
+    -------
+    Planform
+        SI units [m]; the mean chord is exact after quadrature.
+    """
     length, cm = HAWKMOTH_WING_LENGTH, HAWKMOTH_MEAN_CHORD
     edges = np.linspace(0.0, 1.0, strips + 1)
     r_hat = 0.5 * (edges[1:] + edges[:-1])
