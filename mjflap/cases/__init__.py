@@ -1,1 +1,67 @@
-"""placeholder"""
+"""High-fidelity cases: CFD, robot or experiment time series that the CIQSM
+coefficients are fitted to and judged against (Nakata, Liu & Bomphrey 2015,
+§2.2 and §2.4). Depends on :mod:`mjflap.core` only; no MuJoCo.
+
+Modules in data-path order:
+
+``case``
+    :class:`Case` and :class:`WingRecord`: per-wing motion and loads already
+    on the eq 2.1 wing frame, left wings stored as mirror images.
+``plain``
+    The plain CSV + JSON format for users' own data (``PLAIN_FORMAT_DOC``):
+    :func:`load_plain`, :func:`save_plain`.
+``wabbit``
+    Importer for tethered WABBIT (and FLUSI) run folders and the three bundled
+    CFD cases (:func:`load_wabbit`, :func:`builtin_case`).
+``loading``
+    :func:`load_case` (built-in name, WABBIT folder or plain case) and
+    :func:`synthetic_case`, a quasi-steady stand-in for tests and benchmarks.
+``fitting``
+    The CIQSM fit (eq 2.9-2.10 for forces, eq 2.11-2.13 for torques): cases
+    resampled and normalised (:func:`prepare`), stacked, solved by stable
+    least squares (:func:`fit`, :func:`fit_cases`).
+``validation``
+    Judging a model against the cases: eq 2.15a relative error of the cycle
+    mean, eq 2.15b Pearson correlation (:func:`pcc`), per case
+    (:func:`score_case`) and for a fit (:func:`validate`); the fig 9 random
+    sub-sampling protocol (:func:`subsample`).
+"""
+
+from mjflap._lazy import exports
+
+_CASE = "mjflap.cases.case"
+_PLAIN = "mjflap.cases.plain"
+_WABBIT = "mjflap.cases.wabbit"
+_LOADING = "mjflap.cases.loading"
+_FITTING = "mjflap.cases.fitting"
+_VALIDATION = "mjflap.cases.validation"
+
+__all__, __getattr__, __dir__ = exports(__name__, {
+    # the data model
+    "Case": _CASE,
+    "WingRecord": _CASE,
+    # sources
+    "PLAIN_FORMAT_DOC": _PLAIN,
+    "load_plain": _PLAIN,
+    "save_plain": _PLAIN,
+    "BUILTIN_CASES": _WABBIT,
+    "load_wabbit": _WABBIT,
+    "builtin_case": _WABBIT,
+    "is_wabbit_folder": _WABBIT,
+    "load_case": _LOADING,
+    "synthetic_case": _LOADING,
+    # fit (eq 2.9-2.13)
+    "PreparedCase": _FITTING,
+    "FitResult": _FITTING,
+    "prepare": _FITTING,
+    "fit": _FITTING,
+    "fit_cases": _FITTING,
+    # validation (eq 2.15, fig 9)
+    "CaseScore": _VALIDATION,
+    "SubsamplingResult": _VALIDATION,
+    "pcc": _VALIDATION,
+    "score_case": _VALIDATION,
+    "validate": _VALIDATION,
+    "subsample": _VALIDATION,
+    "plot_subsampling": _VALIDATION,
+})
