@@ -1,16 +1,20 @@
-"""Speed of the aerodynamic core (issue: aerodynamic core, item 10).
+"""Speed of the aerodynamic core.
 
-    python scripts/bench_aero.py [--json] [--trials 100000]
+    python scripts/bench_aero.py [--json] [--trials 100000] [--quick]
 
 1. One tethered hawkmoth wingbeat, 1000 samples, both wings (BEM coefficients),
    target <= 200 us: ``aero.tethered`` (kinematics sampling + loads; the left wing
    as the mirror image of the right, exact for symmetric kinematics), the same with
    the left wing evaluated on its own (``left=`` given), and the loads alone from
    precomputed T_w-g and rates; beside a baseline measured in the same run (numpy
-   sin of the same 1000 samples, for scale).
+   sin of the same 1000 samples, for scale): ``tethered_over_baseline``.
 2. The fig 9 sub-sampling protocol: 10^5 trials x 19 subset sizes (K = 5..23)
    over the 29 cases of the §2.3 variant family, whose "high-fidelity" loads are
    BEM-generated with 5 % seeded noise (a stand-in: the speed is what is measured).
+
+``--quick`` runs the same code at a tiny size (few timing repeats, 200 trials):
+a smoke test of the script, seconds, numbers not for reporting. Nothing is
+written anywhere; the results go to stdout.
 """
 
 from __future__ import annotations
@@ -18,17 +22,22 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from mjflap.cases import fitting, validation
-from mjflap.cases.case import synthetic_case
+from mjflap.cases.loading import synthetic_case
 from mjflap.constants import AIR_DENSITY
 from mjflap.core import aero, coefficients, kinematics
 from mjflap.core.wing import hawkmoth_planform
 
+FULL_TRIALS = 100_000
+QUICK_TRIALS = 200
 
-def best_of(fn, repeat: int = 7, number: int = 50) -> float:
+
+def best_of(fn: Callable[[], object], repeat: int = 7, number: int = 50) -> float:
+    """Best mean time of ``fn()`` over ``repeat`` runs of ``number`` calls [s]."""
     fn()
     times = []
     for _ in range(repeat):
@@ -39,39 +48,65 @@ def best_of(fn, repeat: int = 7, number: int = 50) -> float:
     return min(times)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--trials", type=int, default=100_000)
-    args = ap.parse_args()
+def wingbeat_timings(repeat: int, number: int) -> dict:
+    """Part 1: one tethered wingbeat and its baseline, [us]."""
     cs = coefficients.bem(hawkmoth_planform(), AIR_DENSITY)
     kin = kinematics.preset("hawkmoth-hover")
     state = kin.sample(1000)
     rot, om, dom = state.rotation, state.angular_velocity, state.angular_acceleration
     weights = aero.StripWeights.from_planform(cs.planform)
+
+    def timed(fn: Callable[[], object]) -> float:
+        return best_of(fn, repeat, number) * 1e6
+
     out = {
-        "baseline_numpy_sin_1000_us": best_of(lambda: np.sin(state.time)) * 1e6,
-        "tethered_wingbeat_us": best_of(lambda: aero.tethered(cs, kin)) * 1e6,
-        "tethered_wingbeat_left_wing_separately_us": best_of(
-            lambda: aero.tethered(cs, kin, left=kin)) * 1e6,
-        "loads_one_wing_from_state_arrays_us": best_of(lambda: aero.evaluate(
-            cs, rot, om, dom, state.rates[2], state.accelerations[2], weights=weights)) * 1e6,
+        "baseline_numpy_sin_1000_us": timed(lambda: np.sin(state.time)),
+        "tethered_wingbeat_us": timed(lambda: aero.tethered(cs, kin)),
+        "tethered_wingbeat_left_wing_separately_us": timed(
+            lambda: aero.tethered(cs, kin, left=kin)),
+        "loads_one_wing_from_state_arrays_us": timed(lambda: aero.evaluate(
+            cs, rot, om, dom, state.rates[2], state.accelerations[2], weights=weights)),
         "target_us": 200.0,
     }
     out["tethered_over_baseline"] = (out["tethered_wingbeat_us"]
                                      / out["baseline_numpy_sin_1000_us"])
+    return out
+
+
+def fig9_timing(trials: int) -> dict:
+    """Part 2: the fig 9 protocol on the 29-case variant family."""
+    cs = coefficients.bem(hawkmoth_planform(), AIR_DENSITY)
     variants = list(kinematics.variant_family())
     cases = [fitting.prepare(synthetic_case(k, cs, cycles=1, noise=0.05, seed=i))
              for i, k in enumerate(variants)]
     sizes = list(range(5, 24))
     t0 = time.perf_counter()
-    res = validation.subsample(cases, sizes, args.trials, seed=1)
-    out["fig9_cases"] = len(cases)
-    out["fig9_trials_per_size"] = args.trials
-    out["fig9_subset_sizes"] = len(sizes)
-    out["fig9_seconds"] = time.perf_counter() - t0
-    out["fig9_median_force_error_K5_K23"] = [float(np.nanmedian(res.force_error[5])),
-                                             float(np.nanmedian(res.force_error[23]))]
+    res = validation.subsample(cases, sizes, trials, seed=1)
+    return {
+        "fig9_cases": len(cases),
+        "fig9_trials_per_size": trials,
+        "fig9_subset_sizes": len(sizes),
+        "fig9_seconds": time.perf_counter() - t0,
+        "fig9_median_force_error_K5_K23": [float(np.nanmedian(res.force_error[5])),
+                                           float(np.nanmedian(res.force_error[23]))],
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--trials", type=int, default=None,
+                    help=f"fig 9 trials per subset size (default {FULL_TRIALS}, "
+                         f"{QUICK_TRIALS} with --quick)")
+    ap.add_argument("--quick", action="store_true",
+                    help="tiny size (seconds): checks that the script runs")
+    args = ap.parse_args(argv)
+    trials = args.trials or (QUICK_TRIALS if args.quick else FULL_TRIALS)
+    repeat, number = (2, 5) if args.quick else (7, 50)
+    out = wingbeat_timings(repeat, number)
+    out.update(fig9_timing(trials))
+    out["quick"] = bool(args.quick)
     if args.json:
         print(json.dumps(out, indent=1))
     else:

@@ -1,18 +1,26 @@
 """Regenerate the built-in CIQSM coefficient sets in mjflap/data/coefficients/
-by least-squares fits (eq 2.10-2.13) to the packaged WABBIT CFD cases.
+by least-squares fits (eq 2.9-2.13) to the packaged WABBIT CFD cases.
 
-    python scripts/fit_builtin_coefficients.py
+    python scripts/fit_builtin_coefficients.py                 # rewrite the shipped files
+    python scripts/fit_builtin_coefficients.py --output DIR    # write them to DIR instead
+    python scripts/fit_builtin_coefficients.py --check         # compare, write nothing
+    python scripts/fit_builtin_coefficients.py --quick         # one set, compare, write nothing
 
-Each file records its source cases, skipped cycles and fit residuals.
+Each file records its source cases, skipped cycles and fit residuals. With
+``--check`` (implied by ``--quick``) the fitted sets are compared byte for byte
+with the files in the output folder and the exit status is 1 on a difference.
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
 from pathlib import Path
 
 from mjflap.cases.fitting import fit_cases
 from mjflap.cases.wabbit import builtin_case
 
+SHIPPED = Path(__file__).resolve().parents[1] / "mjflap" / "data" / "coefficients"
 BUMBLEBEE = "bumblebee_forward"
 MUSCA = ("musca_phi129.76_phim10.34_dTau0.00", "musca_phi120.00_phim20.00_dTau0.05")
 SETS = {
@@ -20,16 +28,43 @@ SETS = {
     "ciqsm-musca": MUSCA,
     "ciqsm-wabbit": (BUMBLEBEE, *MUSCA),
 }
+#: the set ``--quick`` fits (one case, the smallest fit)
+QUICK_SET = "ciqsm-bumblebee"
 
 
-def main() -> None:
-    out = Path(__file__).resolve().parents[1] / "mjflap" / "data" / "coefficients"
-    out.mkdir(parents=True, exist_ok=True)
-    for name, cases in SETS.items():
-        cs = fit_cases([builtin_case(c) for c in cases], skip_cycles=1, name=name)
-        cs.save(out / f"{name}.json")
-        print(f"{name}: {', '.join(cases)} -> {out / (name + '.json')}")
+def fitted_text(name: str) -> str:
+    """The JSON text of built-in set ``name`` fitted afresh (skip 1 wingbeat)."""
+    cs = fit_cases([builtin_case(c) for c in SETS[name]], skip_cycles=1, name=name)
+    return cs.to_json()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--output", type=Path, default=SHIPPED,
+                    help="folder of the coefficient files (default: the shipped ones)")
+    ap.add_argument("--check", action="store_true",
+                    help="compare with the files in --output byte for byte; write nothing")
+    ap.add_argument("--quick", action="store_true",
+                    help=f"fit only {QUICK_SET} and compare (implies --check)")
+    args = ap.parse_args(argv)
+    check = args.check or args.quick
+    names = [QUICK_SET] if args.quick else list(SETS)
+    differ = []
+    for name in names:
+        path = args.output / f"{name}.json"
+        text = fitted_text(name)
+        if check:
+            same = path.is_file() and path.read_text() == text
+            differ += [] if same else [name]
+            print(f"{name}: {', '.join(SETS[name])} -> "
+                  f"{'identical to' if same else 'DIFFERS from'} {path}")
+        else:
+            args.output.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+            print(f"{name}: {', '.join(SETS[name])} -> {path}")
+    return 1 if differ else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
