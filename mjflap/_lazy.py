@@ -21,7 +21,9 @@ def exports(package: str, names: Mapping[str, str]
     package : str
         The package's ``__name__`` (used in the AttributeError message).
     names : Mapping[str, str]
-        Public name -> dotted module that defines it.
+        Public name -> dotted module that defines it, or ``"module:attr"``
+        where the public name is an alias of ``attr`` (e.g.
+        ``"load_coefficients": "mjflap.core.coefficients:load"``).
 
     Returns
     -------
@@ -32,10 +34,10 @@ def exports(package: str, names: Mapping[str, str]
 
     def __getattr__(name: str) -> Any:
         try:
-            module = table[name]
+            module, _, attr = table[name].partition(":")
         except KeyError:
             raise AttributeError(f"module {package!r} has no attribute {name!r}") from None
-        return getattr(importlib.import_module(module), name)
+        return getattr(importlib.import_module(module), attr or name)
 
     def __dir__() -> list[str]:
         return sorted(table)
