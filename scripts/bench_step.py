@@ -39,25 +39,24 @@ import json
 import time
 
 import mujoco
-from numba import njit
 
+from mjflap.jit import njit
+from mjflap.sim.libmujoco import call_void_pp, mujoco_function_address
 from mjflap.sim.simulation import (
     I_ACTFAST,
     I_NSTRIP,
-    _c_api,
-    _call_mm,
     _step_kernel,
     load_simulation,
 )
 
 
-@njit(cache=True)
+@njit()
 def _c_loop(fn, mptr, dptr, n):  # pragma: no cover - compiled
     for _ in range(n):
-        _call_mm(fn, mptr, dptr)
+        call_void_pp(fn, mptr, dptr)
 
 
-@njit(cache=True, _nrt=False)
+@njit(_nrt=False)
 def _kernel_loop(n, buf, warn, ip, fp, ws, rec):  # pragma: no cover - compiled
     s = 0
     for i in range(n):
@@ -151,13 +150,7 @@ def main() -> None:
             s.advance(steps)
         return block
 
-    import ctypes
-    import os
-
-    lib = ctypes.CDLL(os.path.join(os.path.dirname(mujoco.__file__),
-                                   f"libmujoco.so.{mujoco.__version__}"))
-    step_c = ctypes.cast(lib.mj_step, ctypes.c_void_p).value
-    _c_api()
+    step_c = mujoco_function_address("mj_step")
 
     def bare_c_block() -> None:
         _c_loop(step_c, model._address, data._address, args.steps)
