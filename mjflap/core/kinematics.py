@@ -1,6 +1,7 @@
 """Wing kinematics: eq 2.1 (T_w-g), eq 2.2 (wing-frame angular velocity and
-acceleration), periodic angle series (eq 4.1 Fourier form, periodic splines)
-and named presets.
+acceleration), prescribed kinematics of a wing built from periodic angle
+series (eq 4.1 Fourier form, periodic splines: :mod:`mjflap.core.series`) and
+named presets.
 
 Frames (Nakata, Liu & Bomphrey 2015, fig 1):
 
@@ -38,15 +39,31 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, replace
-from functools import cached_property, lru_cache
-from typing import Protocol
+from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
+from mjflap.core.series import (
+    AngleSeries,
+    FourierSeries,
+    PeriodicSpline,
+    check_radians,
+    uniform_phase,
+)
 from mjflap.errors import InputError
 from mjflap.jit import njit
+
+# AngleSeries, FourierSeries and PeriodicSpline (mjflap.core.series) are
+# re-exported: kinematics are built from them
+__all__ = [
+    "AngleSeries", "FourierSeries", "HAWKMOTH_HOVER", "HoverParameters", "KinematicState",
+    "PERMUTATION", "PRESETS", "PeriodicSpline", "TABLE2", "WingKinematics",
+    "angular_acceleration_wing", "angular_velocity_wing", "eq21_sample_sincos",
+    "eq41_kinematics", "hover_kinematics", "preset", "rot_x", "rot_y", "rot_z",
+    "rotation_wing_to_global", "stroke_plane_rotation", "table2", "variant_family",
+    "wing_rotation",
+]
 
 # --------------------------------------------------------------------------
 # eq 2.1 and 2.2
@@ -57,25 +74,69 @@ PERMUTATION = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 def rot_x(a: float) -> np.ndarray:
-    """Right-handed elementary rotation about +X by ``a`` [rad], (3, 3)."""
+    """Right-handed elementary rotation about +X.
+
+    Parameters
+    ----------
+    a : float
+        Rotation angle [rad].
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        R_X(a), mapping rotated-frame components to the fixed frame.
+    """
     c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def rot_y(a: float) -> np.ndarray:
-    """Right-handed elementary rotation about +Y by ``a`` [rad], (3, 3)."""
+    """Right-handed elementary rotation about +Y.
+
+    Parameters
+    ----------
+    a : float
+        Rotation angle [rad].
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        R_Y(a), mapping rotated-frame components to the fixed frame.
+    """
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def rot_z(a: float) -> np.ndarray:
-    """Right-handed elementary rotation about +Z by ``a`` [rad], (3, 3)."""
+    """Right-handed elementary rotation about +Z.
+
+    Parameters
+    ----------
+    a : float
+        Rotation angle [rad].
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        R_Z(a), mapping rotated-frame components to the fixed frame.
+    """
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def stroke_plane_rotation(theta_sp: float | np.ndarray) -> np.ndarray:
-    """R_X(theta_sp), the left factor of eq 2.1, shape (..., 3, 3)."""
+    """R_X(theta_sp), the left factor of eq 2.1 (stroke-plane frame -> global frame).
+
+    Parameters
+    ----------
+    theta_sp : float or ndarray, shape (...)
+        Stroke-plane angle [rad].
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        The rotation about the global X axis.
+    """
     c, s = np.cos(theta_sp), np.sin(theta_sp)
     one, zero = np.ones_like(c), np.zeros_like(c)
     return np.stack(
@@ -85,9 +146,19 @@ def stroke_plane_rotation(theta_sp: float | np.ndarray) -> np.ndarray:
 
 
 def wing_rotation(phi: np.ndarray, theta: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """Right factor of eq 2.1 (wing frame -> stroke-plane frame), shape (..., 3, 3).
+    """Right factor of eq 2.1 (wing frame -> stroke-plane frame).
 
     Written out element by element exactly as printed in eq 2.1.
+
+    Parameters
+    ----------
+    phi, theta, alpha : ndarray, shape (...)
+        Positional, elevation and feathering angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        The rotation; columns are the wing x, y, z axes in the stroke-plane frame.
     """
     sp, cp = np.sin(phi), np.cos(phi)
     st, ct = np.sin(theta), np.cos(theta)
@@ -101,7 +172,20 @@ def wing_rotation(phi: np.ndarray, theta: np.ndarray, alpha: np.ndarray) -> np.n
 def rotation_wing_to_global(
     theta_sp: float, phi: np.ndarray, theta: np.ndarray, alpha: np.ndarray
 ) -> np.ndarray:
-    """T_w-g of eq 2.1: maps wing-frame vectors to the global frame, (..., 3, 3)."""
+    """T_w-g of eq 2.1: maps wing-frame vectors to the global frame.
+
+    Parameters
+    ----------
+    theta_sp : float
+        Stroke-plane angle [rad].
+    phi, theta, alpha : ndarray, shape (...)
+        Positional, elevation and feathering angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        ``stroke_plane_rotation(theta_sp) @ wing_rotation(phi, theta, alpha)``.
+    """
     return stroke_plane_rotation(np.asarray(theta_sp, float)) @ wing_rotation(phi, theta, alpha)
 
 
@@ -109,11 +193,22 @@ def angular_velocity_wing(
     angles: tuple[np.ndarray, np.ndarray, np.ndarray],
     rates: tuple[np.ndarray, np.ndarray, np.ndarray],
 ) -> np.ndarray:
-    """Wing angular velocity in the wing frame [rad/s], shape (..., 3).
+    """Wing angular velocity in the wing frame (eq 2.2).
 
-    ``angles = (phi, theta, alpha)``, ``rates`` their time derivatives. These
-    are the factors of T_x, T_y, T_z in eq 2.14; the eq 2.2 velocity of the
-    feathering axis per unit radius is (v_x, v_y) = (omega_y, -omega_x).
+    These are the factors of T_x, T_y, T_z in eq 2.14; the eq 2.2 velocity of
+    the feathering axis per unit radius is (v_x, v_y) = (omega_y, -omega_x).
+
+    Parameters
+    ----------
+    angles : tuple of ndarray
+        (phi, theta, alpha) of eq 2.1 [rad], each shape (...).
+    rates : tuple of ndarray
+        Their time derivatives [rad/s].
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Angular velocity, wing frame [rad/s].
     """
     phi, theta, alpha = angles
     dphi, dtheta, dalpha = rates
@@ -129,10 +224,24 @@ def angular_acceleration_wing(
     rates: tuple[np.ndarray, np.ndarray, np.ndarray],
     accelerations: tuple[np.ndarray, np.ndarray, np.ndarray],
 ) -> np.ndarray:
-    """Analytic time derivative of :func:`angular_velocity_wing` [rad/s^2], (..., 3).
+    """Analytic time derivative of :func:`angular_velocity_wing`.
 
     The wing-frame components of the inertial angular acceleration (the
     derivative of the body-frame components equals them since omega x omega = 0).
+
+    Parameters
+    ----------
+    angles : tuple of ndarray
+        (phi, theta, alpha) of eq 2.1 [rad], each shape (...).
+    rates : tuple of ndarray
+        Their first time derivatives [rad/s].
+    accelerations : tuple of ndarray
+        Their second time derivatives [rad/s^2].
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Angular acceleration, wing frame [rad/s^2].
     """
     phi, theta, alpha = angles
     dphi, dtheta, dalpha = rates
@@ -162,14 +271,36 @@ def _eq21_sample(csp, ssp, angles, rates, accs, n, rot, omega, domega):
     """One sample of :func:`_eq21_state`: T_w-g into rot (3, 3), wing-frame angular
     velocity and acceleration into omega, domega (3,), from column n of the
     (3, N) angle/rate/acceleration rows; csp, ssp = cos, sin(theta_sp)."""
-    _eq21_sample_sc(csp, ssp, math.sin(angles[0, n]), math.cos(angles[0, n]),
+    eq21_sample_sincos(csp, ssp, math.sin(angles[0, n]), math.cos(angles[0, n]),
                     math.sin(angles[1, n]), math.cos(angles[1, n]), math.sin(angles[2, n]),
                     math.cos(angles[2, n]), rates, accs, n, rot, omega, domega)
 
 
 @njit(inline="always")
-def _eq21_sample_sc(csp, ssp, sp, cp, st, ct, sa, ca, rates, accs, n, rot, omega, domega):
-    """:func:`_eq21_sample` given the sines and cosines of phi, theta, alpha."""
+def eq21_sample_sincos(csp, ssp, sp, cp, st, ct, sa, ca, rates, accs, n, rot, omega,
+                       domega):  # pragma: no cover - compiled
+    """Eq 2.1 rotation and eq 2.2 angular velocity and acceleration of one sample.
+
+    Compiled and inlined into its callers (e.g. the still-air loads of
+    :mod:`mjflap.core.regressors`, which vectorise the sines and cosines with
+    numpy first); :func:`rotation_wing_to_global`, :func:`angular_velocity_wing`
+    and :func:`angular_acceleration_wing` are its readable, tested twins.
+
+    Parameters
+    ----------
+    csp, ssp : float
+        cos and sin of the stroke-plane angle theta_sp.
+    sp, cp, st, ct, sa, ca : float
+        sin and cos of phi, theta and alpha of this sample.
+    rates, accs : ndarray, shape (3, N)
+        Rows dphi, dtheta, dalpha [rad/s] and their derivatives [rad/s^2].
+    n : int
+        Column of ``rates`` / ``accs`` to use.
+    rot : ndarray, shape (3, 3)
+        Receives T_w-g (wing frame -> global frame).
+    omega, domega : ndarray, shape (3,)
+        Receive the wing-frame angular velocity [rad/s] and acceleration [rad/s^2].
+    """
     m10 = cp * ca + sp * st * sa
     m11 = -cp * sa + sp * st * ca
     m12 = sp * ct
@@ -203,167 +334,27 @@ def _eq21_state(theta_sp, angles, rates, accs, rot, omega, domega):
 
 
 # --------------------------------------------------------------------------
-# Periodic angle series
-# --------------------------------------------------------------------------
-
-
-class AngleSeries(Protocol):
-    """A periodic angle of the wingbeat phase ``tau = f t`` (period 1)."""
-
-    def evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Angle [rad] and its first and second derivatives with respect to tau."""
-        ...
-
-    def max_abs(self) -> float:
-        """An upper bound of |angle| [rad], for plausibility checks."""
-        ...
-
-
-@dataclass(frozen=True, kw_only=True)
-class FourierSeries:
-    """angle(tau) = a0 + sum_i a_i cos(2 pi i tau) + b_i sin(2 pi i tau)  (eq 4.1 form).
-
-    Any number of harmonics; ``a`` and ``b`` must have the same length. [rad]
-    """
-
-    a0: float
-    a: tuple[float, ...] = ()
-    b: tuple[float, ...] = ()
-    name: str = "angle"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "a", tuple(float(x) for x in self.a))
-        object.__setattr__(self, "b", tuple(float(x) for x in self.b))
-        if len(self.a) != len(self.b):
-            raise InputError(
-                f"FourierSeries {self.name!r}: a and b need the same number of harmonics, "
-                f"got {len(self.a)} and {len(self.b)}"
-            )
-        values = (self.a0, *self.a, *self.b)
-        if not all(math.isfinite(v) for v in values):
-            raise InputError(f"FourierSeries {self.name!r}: non-finite coefficient in {values!r}")
-        check_radians(self.max_abs(), self.name)
-
-    def max_abs(self) -> float:
-        return abs(self.a0) + sum(abs(x) for x in self.a) + sum(abs(x) for x in self.b)
-
-    def evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        tau = np.asarray(tau, float)
-        value = np.full_like(tau, self.a0)
-        d1 = np.zeros_like(tau)
-        d2 = np.zeros_like(tau)
-        if not self.a:
-            return value, d1, d2
-        z = np.exp(2j * math.pi * tau)  # harmonics by powers of z: one exp for all
-        zk = np.ones_like(z)
-        for i, (ai, bi) in enumerate(zip(self.a, self.b, strict=True), start=1):
-            zk = zk * z
-            c, s = zk.real, zk.imag
-            w = 2.0 * math.pi * i
-            value += ai * c + bi * s
-            d1 += w * (bi * c - ai * s)
-            d2 -= w * w * (ai * c + bi * s)
-        return value, d1, d2
-
-    def evaluate_uniform(self, n: int, cycles: int = 1
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`evaluate` on the grid tau = k / n, k < n cycles: one product of a
-        cached basis [1, cos, sin] with the (value, d1, d2) coefficient matrix."""
-        out = _fourier_basis(n, cycles, len(self.a)) @ self._derivative_matrix
-        return out[:, 0], out[:, 1], out[:, 2]
-
-    @cached_property
-    def _derivative_matrix(self) -> np.ndarray:
-        """(1 + 2H, 3): columns map [1, cos_i, sin_i] to value, d/dtau, d2/dtau2."""
-        w = 2.0 * math.pi * np.arange(1, len(self.a) + 1)
-        a, b = np.array(self.a), np.array(self.b)
-        return np.stack([np.concatenate([[self.a0], a, b]),
-                         np.concatenate([[0.0], w * b, -w * a]),
-                         np.concatenate([[0.0], -w * w * a, -w * w * b])], 1)
-
-    @classmethod
-    def fit(cls, tau: np.ndarray, values: np.ndarray, harmonics: int, name: str = "angle"):
-        """Least-squares Fourier series through samples over one period (tau in [0, 1))."""
-        tau = np.asarray(tau, float)
-        cols = [np.ones_like(tau)]
-        for i in range(1, harmonics + 1):
-            cols += [np.cos(2 * np.pi * i * tau), np.sin(2 * np.pi * i * tau)]
-        coef, *_ = np.linalg.lstsq(np.stack(cols, 1), np.asarray(values, float), rcond=None)
-        return cls(a0=coef[0], a=tuple(coef[1::2]), b=tuple(coef[2::2]), name=name)
-
-
-@dataclass(frozen=True, kw_only=True)
-class PeriodicSpline:
-    """A periodic cubic spline through samples of one wingbeat. [rad]
-
-    ``tau`` in [0, 1) strictly increasing; the first value is repeated at tau = 1.
-    """
-
-    tau: tuple[float, ...]
-    values: tuple[float, ...]
-    name: str = "angle"
-    _spline: CubicSpline = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        tau = np.asarray(self.tau, float)
-        val = np.asarray(self.values, float)
-        if tau.ndim != 1 or tau.shape != val.shape or tau.size < 4:
-            raise InputError(
-                f"PeriodicSpline {self.name!r}: need >= 4 matching samples, "
-                f"got tau {tau.shape} and values {val.shape}"
-            )
-        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(val))):
-            raise InputError(f"PeriodicSpline {self.name!r}: non-finite sample")
-        if np.any(np.diff(tau) <= 0) or tau[0] < 0 or tau[-1] >= 1:
-            raise InputError(
-                f"PeriodicSpline {self.name!r}: tau must increase strictly within [0, 1)"
-            )
-        check_radians(float(np.max(np.abs(val))), self.name)
-        spline = CubicSpline(
-            np.append(tau, tau[0] + 1.0), np.append(val, val[0]), bc_type="periodic"
-        )
-        object.__setattr__(self, "_spline", spline)
-
-    def max_abs(self) -> float:
-        return float(np.max(np.abs(self.values)))
-
-    def evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        tau = np.asarray(tau, float)
-        x = self.tau[0] + np.mod(tau - self.tau[0], 1.0)
-        return self._spline(x), self._spline(x, 1), self._spline(x, 2)
-
-
-def _uniform_phase(n: int, cycles: int) -> np.ndarray:
-    return np.arange(n * cycles) / n
-
-
-@lru_cache(maxsize=32)
-def _fourier_basis(n: int, cycles: int, harmonics: int) -> np.ndarray:
-    """[1, cos(2 pi i tau), sin(2 pi i tau)], i = 1..harmonics, on the uniform
-    grid, (N, 1 + 2 harmonics), read-only."""
-    arg = 2.0 * math.pi * np.outer(_uniform_phase(n, cycles), np.arange(1, harmonics + 1))
-    basis = np.concatenate([np.ones((arg.shape[0], 1)), np.cos(arg), np.sin(arg)], 1)
-    basis.setflags(write=False)
-    return basis
-
-
-def check_radians(max_abs: float, name: str) -> None:
-    """Refuse an angle series whose magnitude can only mean degrees."""
-    if max_abs > 2.0 * math.pi:
-        raise InputError(
-            f"angle {name!r} reaches {max_abs:.4g}, which looks like degrees; "
-            "mjflap expects radians (convert with numpy.deg2rad)"
-        )
-
-
-# --------------------------------------------------------------------------
 # Wing kinematics and its samples
 # --------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
 class KinematicState:
-    """Sampled eq 2.1 angles with time derivatives, shape (N,) each. [rad, rad/s, rad/s^2]"""
+    """Sampled eq 2.1 angles with their time derivatives.
+
+    Parameters
+    ----------
+    time : ndarray, shape (N,)
+        Sample times [s].
+    theta_sp : float
+        Stroke-plane angle [rad].
+    angles : tuple of ndarray
+        (phi, theta, alpha), each shape (N,) [rad].
+    rates : tuple of ndarray
+        Their time derivatives [rad/s].
+    accelerations : tuple of ndarray
+        Their second time derivatives [rad/s^2].
+    """
 
     time: np.ndarray
     theta_sp: float
@@ -399,8 +390,16 @@ class KinematicState:
 class WingKinematics:
     """Prescribed periodic kinematics of one (right) wing, eq 2.1 convention.
 
-    frequency [Hz]; stroke_plane_angle theta_sp [rad]; positional phi,
-    elevation theta and feathering alpha as periodic series of tau = f t.
+    Parameters
+    ----------
+    frequency : float
+        Wingbeat frequency f [Hz].
+    stroke_plane_angle : float
+        theta_sp of eq 2.1 [rad].
+    positional, elevation, feathering : AngleSeries
+        phi, theta and alpha of eq 2.1 as periodic series of tau = f t [rad].
+    name : str
+        Label (preset name) kept in logs and results.
     """
 
     frequency: float
@@ -424,7 +423,18 @@ class WingKinematics:
         return 1.0 / self.frequency
 
     def evaluate(self, time: np.ndarray) -> KinematicState:
-        """Angles and their time derivatives at ``time`` [s]."""
+        """Angles and their time derivatives at given times.
+
+        Parameters
+        ----------
+        time : ndarray, shape (N,)
+            Times [s].
+
+        Returns
+        -------
+        KinematicState
+            Eq 2.1 angles, rates and accelerations at ``time``.
+        """
         time = np.asarray(time, float)
         tau = self.frequency * time
         f, f2 = self.frequency, self.frequency**2
@@ -438,8 +448,21 @@ class WingKinematics:
         )
 
     def sample(self, n: int = 1000, cycles: int = 1) -> KinematicState:
-        """``n`` samples per wingbeat over ``cycles`` wingbeats (endpoint excluded)."""
-        tau = _uniform_phase(n, cycles)
+        """Uniform samples over whole wingbeats (endpoint excluded).
+
+        Parameters
+        ----------
+        n : int
+            Samples per wingbeat.
+        cycles : int
+            Wingbeats covered.
+
+        Returns
+        -------
+        KinematicState
+            ``n * cycles`` samples from t = 0.
+        """
+        tau = uniform_phase(n, cycles)
         f, f2 = self.frequency, self.frequency**2
         series = [s.evaluate_uniform(n, cycles) if isinstance(s, FourierSeries)
                   else s.evaluate(tau) for s in (self.positional, self.elevation,
@@ -453,6 +476,18 @@ class WingKinematics:
         )
 
     def with_frequency(self, frequency: float) -> WingKinematics:
+        """The same waveforms at another wingbeat frequency.
+
+        Parameters
+        ----------
+        frequency : float
+            New wingbeat frequency [Hz].
+
+        Returns
+        -------
+        WingKinematics
+            A copy with ``frequency`` replaced.
+        """
         return replace(self, frequency=frequency)
 
 
@@ -478,9 +513,29 @@ def eq41_kinematics(
     *, a_p: float, a_f: tuple[float, float, float, float], b_f: tuple[float, float, float],
     f: float, name: str = "eq4.1",
 ) -> WingKinematics:
-    """Eq 4.1 on a horizontal stroke plane: phi = a_p cos(2 pi f t), theta = 0, and
-    the feathering series of eq 4.1b measured from the stroke-plane normal
-    (Table 2 convention), converted to eq 2.1 by ``alpha = pi/2 - alpha_4.1``.
+    """Eq 4.1 kinematics on a horizontal stroke plane.
+
+    phi = a_p cos(2 pi f t), theta = 0, and the feathering series of eq 4.1b
+    measured from the stroke-plane normal (Table 2 convention), converted to
+    eq 2.1 by ``alpha = pi/2 - alpha_4.1``.
+
+    Parameters
+    ----------
+    a_p : float
+        Positional amplitude [rad].
+    a_f : tuple of float
+        (a_f0, a_f1, a_f2, a_f3): mean and cosine coefficients of eq 4.1b [rad].
+    b_f : tuple of float
+        (b_f1, b_f2, b_f3): sine coefficients of eq 4.1b [rad].
+    f : float
+        Wingbeat frequency [Hz].
+    name : str
+        Label of the kinematics.
+
+    Returns
+    -------
+    WingKinematics
+        The eq 2.1 kinematics.
     """
     return WingKinematics(
         frequency=f,
@@ -494,7 +549,13 @@ def eq41_kinematics(
 
 
 def table2() -> WingKinematics:
-    """The paper's Table 2 power-optimal kinematics (exact numbers)."""
+    """The paper's Table 2 power-optimal kinematics (exact numbers, :data:`TABLE2`).
+
+    Returns
+    -------
+    WingKinematics
+        Eq 4.1 kinematics at 24.24 Hz, named ``table2``.
+    """
     t = TABLE2
     return eq41_kinematics(
         a_p=t["a_p"],
@@ -509,12 +570,25 @@ def table2() -> WingKinematics:
 class HoverParameters:
     """Parameters of the realistic hawkmoth hover kinematics (see HAWKMOTH_HOVER).
 
-    frequency [Hz]; stroke_amplitude peak-to-peak [rad]; mean_stroke [rad];
-    midstroke_aoa geometric angle of attack at mid half-stroke [rad];
-    rotation_sharpness K of the feathering waveform tanh(K sin)/tanh(K) (larger K:
-    shorter stroke reversal, §2.3 (i)); rotation_phase as a fraction of the cycle
-    (> 0 advanced, §2.3 (ii)); elevation_amplitude [rad] of a figure-of-eight
-    theta = A sin(4 pi f t) (§2.3 (vi)); stroke_plane_angle [rad].
+    Parameters
+    ----------
+    frequency : float
+        Wingbeat frequency [Hz].
+    stroke_amplitude : float
+        Peak-to-peak positional amplitude [rad].
+    mean_stroke : float
+        Mean positional angle [rad].
+    midstroke_aoa : float
+        Geometric angle of attack at mid half-stroke [rad].
+    rotation_sharpness : float
+        K of the feathering waveform tanh(K sin)/tanh(K) (larger K: shorter
+        stroke reversal, §2.3 (i)).
+    rotation_phase : float
+        Phase of the wing rotation, fraction of the cycle (> 0 advanced, §2.3 (ii)).
+    elevation_amplitude : float
+        Amplitude A of a figure-of-eight theta = A sin(4 pi f t) [rad] (§2.3 (vi)).
+    stroke_plane_angle : float
+        theta_sp of eq 2.1 [rad].
     """
 
     frequency: float = 26.1
@@ -545,8 +619,22 @@ def hover_kinematics(p: HoverParameters = HAWKMOTH_HOVER, harmonics: int = 9,
 
     phi = mean + A/2 cos(2 pi tau); alpha (eq 2.1) = pi/2 + (pi/2 - aoa) *
     w(tau) with w = tanh(K sin(2 pi (tau + phase))) / tanh(K), so that the +x
-    edge leads, tilted up, in both half-strokes; the waveform is projected on ``harmonics``
-    Fourier terms (exact least squares on 1024 samples).
+    edge leads, tilted up, in both half-strokes; the waveform is projected on
+    ``harmonics`` Fourier terms (exact least squares on 1024 samples).
+
+    Parameters
+    ----------
+    p : HoverParameters
+        The waveform parameters (default the hawkmoth's, :data:`HAWKMOTH_HOVER`).
+    harmonics : int
+        Fourier harmonics of the feathering series.
+    name : str
+        Label of the kinematics.
+
+    Returns
+    -------
+    WingKinematics
+        The eq 2.1 kinematics.
     """
     if p.stroke_amplitude <= 0:
         raise InputError(f"stroke_amplitude must be > 0 rad, got {p.stroke_amplitude!r}")
@@ -581,7 +669,23 @@ PRESETS: dict[str, Callable[[], WingKinematics]] = {
 
 
 def preset(name: str) -> WingKinematics:
-    """Kinematics preset by name (``table2``, ``hawkmoth-hover``)."""
+    """Kinematics preset by name.
+
+    Parameters
+    ----------
+    name : str
+        ``table2`` or ``hawkmoth-hover`` (the keys of :data:`PRESETS`).
+
+    Returns
+    -------
+    WingKinematics
+        A fresh instance of the preset.
+
+    Raises
+    ------
+    InputError
+        For an unknown name (the message lists the known ones).
+    """
     try:
         return PRESETS[name]()
     except KeyError:
@@ -596,6 +700,16 @@ def variant_family(base: HoverParameters = HAWKMOTH_HOVER) -> Iterator[WingKinem
     (i) stroke-reversal duration (K), (ii) rotation phase -10 %..+10 %,
     (iii) feathering amplitude 80-120 %, (iv) wingbeat amplitude 80-120 %,
     (v) frequency 80-120 %, (vi) elevation amplitude 0-200 %.
+
+    Parameters
+    ----------
+    base : HoverParameters
+        The unmodified case.
+
+    Yields
+    ------
+    WingKinematics
+        The base case, then the variants (named ``i_K1``, ``ii_phase-0.1``, ...).
     """
     yield hover_kinematics(base, name="base")
     for k in (1.0, 1.5, 3.0, 5.0):

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjflap.core.kinematics import _eq21_sample_sc
+from mjflap.core.kinematics import eq21_sample_sincos
 from mjflap.core.wing import Planform
 from mjflap.jit import njit
 
@@ -329,7 +329,7 @@ def _loads_eq21(theta_sp, sin, cos, rates, accs, lf, ltt, lrt, kf, kt, fw, tw, r
     T_w-g, omega and domega per sample in scratch (rot (3, 3), omega, domega (3,))."""
     csp, ssp = math.cos(theta_sp), math.sin(theta_sp)
     for n in range(sin.shape[1]):
-        _eq21_sample_sc(csp, ssp, sin[0, n], cos[0, n], sin[1, n], cos[1, n], sin[2, n],
+        eq21_sample_sincos(csp, ssp, sin[0, n], cos[0, n], sin[1, n], cos[1, n], sin[2, n],
                         cos[2, n], rates, accs, n, rot, omega, domega)
         _sample_still(omega, domega, rates[2, n], accs[2, n], kf, kt)
         _accumulate(n, rot, omega, kf, kt, fw, tw, lf, ltt, lrt, force_terms, torque_terms,
