@@ -16,8 +16,8 @@ from mjflap.sim.actuation import (
     FEEDFORWARD_HARMONICS,
     FEEDFORWARD_TOLERANCE,
     Actuation,
-    _evaluate,
     feedforward_harmonics,
+    fourier_controls,
 )
 
 
@@ -200,7 +200,7 @@ def test_mirror_sides_evaluated_once_equal_both_sides_evaluated():
     assert act.same_sides
     for t in (0.0, 0.0123, 0.0371):
         out = np.zeros((3, 6))
-        _evaluate(t, act._freq, act._c0, act._coef, out, False)
+        fourier_controls(t, act.series, act.harmonics, False, out)
         np.testing.assert_array_equal(act.evaluate(t), out)
     other = Actuation(model, kin, preset("table2"))
     assert not other.same_sides

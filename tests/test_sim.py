@@ -15,16 +15,9 @@ from mjflap.core.kinematics import preset
 from mjflap.core.wing import hawkmoth_planform
 from mjflap.errors import InputError, SimulationError
 from mjflap.sim import model as M
-from mjflap.sim.simulation import (
-    W_VEC,
-    Simulation,
-    Trajectory,
-    _run_steps,
-    _step_kernel,
-    held_model,
-    load_simulation,
-    load_trajectory,
-)
+from mjflap.sim.kernel import W_VEC, run_steps, step_kernel
+from mjflap.sim.simulation import Simulation, held_model, load_simulation
+from mjflap.sim.trajectory import Trajectory, load_trajectory
 
 DENSITY = 1.225
 
@@ -142,7 +135,7 @@ def test_angular_acceleration_agrees_with_finite_differences():
         rot = d.xmat[b].reshape(3, 3)
         omega[k] = d.cvel[b, :3]
         # kernel input of the (mirrored) left wing: domega' = -D R^T domega_world
-        used[k] = rot @ (-M.MIRROR @ sim.injector._ws[W_VEC + 1, :3])
+        used[k] = rot @ (-M.MIRROR @ sim.injector.kernel_args.ws[W_VEC + 1, :3])
     dt = m.opt.timestep
     central = (omega[2:] - omega[:-2]) / (2 * dt)
     backward = (omega[1:] - omega[:-1]) / dt
@@ -466,6 +459,211 @@ def test_chunk_observers_and_per_step_fallback():
     assert len(sim.run(0.1)) == len(rec.records)
 
 
+# --------------------------------------------------------------------------
+# Simulation owns its state: observers through methods, one set_state
+# --------------------------------------------------------------------------
+
+
+class StepsAndChunks:
+    def __init__(self):
+        self.steps, self.chunks = [], []
+
+    def on_step(self, sim, record):
+        self.steps.append(record.step)
+
+    def on_chunk(self, sim, start, stop):
+        self.chunks.append((start, stop))
+
+
+def test_observers_added_after_construction_are_called_and_removed_ones_not():
+    sim = load_simulation()
+    assert sim.observers == () and isinstance(sim.observers, tuple)
+    rec = Recorder()
+    sim.add_observer(rec)
+    assert sim.observers == (rec,)
+    for _ in range(3):
+        sim.step()
+    assert [r.step for r in rec.records] == [0, 1, 2]
+    assert "on_chunk" in sim.fast_path()  # an on_step-only observer: the per-step path
+    traj = sim.run(0.05)
+    assert len(rec.records) == sim.step_count == len(traj)
+    np.testing.assert_array_equal(rec.records[-1].force, traj.force[-1])
+    both = StepsAndChunks()
+    sim.add_observer(both)  # both observed: still per step (rec has no on_chunk)
+    assert "on_chunk" in sim.fast_path()
+    sim.remove_observer(rec)
+    assert sim.observers == (both,) and sim.fast_path() == ""
+    n = len(rec.records)
+    k0 = sim.step_count
+    sim.run(0.1)  # chunked: on_chunk only
+    assert len(rec.records) == n  # removed: no longer called, by run() ...
+    assert both.steps == [] and both.chunks[0][0] == k0
+    assert both.chunks[-1][1] == sim.step_count
+    sim.step()
+    assert len(rec.records) == n  # ... nor by step()
+    assert both.steps == [sim.step_count - 1]
+    with pytest.raises(InputError, match="on_step"):
+        sim.add_observer(object())
+    with pytest.raises(InputError, match="already"):
+        sim.add_observer(both)
+    with pytest.raises(InputError, match="not observing"):
+        sim.remove_observer(rec)
+
+
+def _state(sim: Simulation) -> dict:
+    d = sim.data
+    out = {f: np.array(getattr(d, f)) for f in ("qpos", "qvel", "act", "qacc", "ctrl",
+                                                  "xfrc_applied", "time")}
+    out["ws"] = sim.injector.kernel_args.ws.copy()
+    return out
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def _assert_same_trajectory(ta: Trajectory, tb: Trajectory) -> None:
+    assert len(ta) == len(tb) > 0
+    for name in Trajectory._ARRAYS:
+        np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name), err_msg=name)
+
+
+def test_set_state_reproduces_reset_bit_for_bit():
+    fresh = load_simulation(wind=(0.2, 0.0, 0.1))
+    start = _state(fresh)
+    used = load_simulation(wind=(0.2, 0.0, 0.1))
+    used.run(0.3)
+    used.set_state(qpos=start["qpos"], qvel=start["qvel"], act=start["act"],
+                   time=float(start["time"]))
+    assert used.step_count == 0 and len(used.trajectory()) == 0
+    _assert_same(_state(used), start)
+    again = load_simulation(wind=(0.2, 0.0, 0.1))
+    again.run(0.2)
+    again.reset()  # reset is the keyframe through set_state
+    _assert_same(_state(again), start)
+    ta = fresh.run(0.5)
+    for sim in (used, again):
+        _assert_same_trajectory(sim.run(0.5), ta)
+
+
+def _assert_continues(tb: Trajectory, ta: Trajectory, k: int) -> None:
+    """tb is ta from step k on, bit for bit."""
+    assert len(tb) == len(ta) - k > 0
+    for name in Trajectory._ARRAYS:
+        want = getattr(ta, name) if name == "joint_qpos_adr" else getattr(ta, name)[k:]
+        np.testing.assert_array_equal(getattr(tb, name), want, err_msg=name)
+
+
+def _lag_qacc(qvel: np.ndarray, lag: np.ndarray, dt: float) -> np.ndarray:
+    """A qacc with qvel - dt qacc == lag exactly (the floats nearest (qvel - lag) / dt)."""
+    qacc = (qvel - lag) / dt
+    for i in range(len(qacc)):
+        for _ in range(64):
+            r = qvel[i] - dt * qacc[i]
+            if r == lag[i]:
+                break
+            qacc[i] = np.nextafter(qacc[i], np.inf if r > lag[i] else -np.inf)
+    assert np.array_equal(qvel - dt * qacc, lag)
+    return qacc
+
+
+@pytest.mark.parametrize("chunked", [True, False])
+def test_state_set_then_stepped_equals_the_state_reached_by_stepping(chunked):
+    kw = dict(wind=(0.3, -0.1, 0.0))
+    a = load_simulation(**kw)
+    k = 60
+    for _ in range(k):
+        a.step()
+    d = a.data
+    lag = a.recorded(k - 1, k)[0, a.layout["qvel"]]  # qvel at the start of step k - 1
+    qacc = _lag_qacc(d.qvel.copy(), lag, a.model.opt.timestep)
+    b = load_simulation(**kw)
+    b.chunked = chunked
+    b.set_state(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=float(d.time),
+                qacc=qacc)
+    a.advance(150)
+    b.advance(150)
+    _assert_continues(b.trajectory(), a.trajectory(), k)
+    for f in ("qpos", "qvel", "ctrl", "xfrc_applied", "time"):
+        np.testing.assert_array_equal(getattr(b.data, f), getattr(a.data, f), err_msg=f)
+
+
+@pytest.mark.parametrize("with_qacc", [True, False])
+def test_set_state_equals_the_priming_callers_wrote_by_hand(with_qacc):
+    """The sequence periodic-orbit starts and log replays used to copy (reset, edit
+    the state, mj_forward, twice prime -> compute -> mj_forward, qacc, prime)."""
+    by_hand = load_simulation()
+    m, d = by_hand.model, by_hand.data
+    qpos, qvel = d.qpos.copy(), d.qvel.copy()
+    qpos[2] += 1e-3
+    qvel[0:6] = (0.1, -0.05, 0.2, 0.3, -0.2, 0.1)
+    qpos[by_hand.actuation.qpos_adr] += 0.01
+    qacc = np.linspace(-2.0, 3.0, m.nv)
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    d.xfrc_applied[:] = 0.0
+    mujoco.mj_forward(m, d)
+    for _ in range(2):
+        by_hand.injector.prime()
+        by_hand.injector.compute(0.0)
+        mujoco.mj_forward(m, d)
+    if with_qacc:
+        d.qacc[:] = qacc
+    by_hand.injector.prime()
+    sim = load_simulation()
+    sim.set_state(qpos=qpos, qvel=qvel, time=0.0, qacc=qacc if with_qacc else None)
+    _assert_same(_state(sim), _state(by_hand))
+    _assert_same_trajectory(sim.run(0.4), by_hand.run(0.4))
+    # a replay: mj_setState of a logged integration state, then the logged lag
+    src = load_simulation()
+    src.run(0.25)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(src.model, src.data, state, spec)
+    lag = src.recorded(src.step_count - 1, src.step_count)[0, src.layout["qvel"]]
+    replays = []
+    for use_set_state in (False, True):
+        r = load_simulation()
+        mujoco.mj_setState(r.model, r.data, state, spec)
+        mujoco.mj_forward(r.model, r.data)
+        q = _lag_qacc(r.data.qvel.copy(), lag, m.opt.timestep)
+        if use_set_state:
+            r.set_state(qacc=q)
+        else:
+            r.data.qacc[:] = q
+            r.injector.prime()
+        replays.append(r.run(0.4))
+    _assert_same_trajectory(*replays)
+    k = src.step_count
+    src.run(0.4)  # ... and both continue the logged run exactly
+    _assert_continues(replays[1], src.trajectory(), k)
+
+
+def test_windy_flight_log_replays_bit_identically(tmp_path):
+    """The flight log reads the wind off ``sim.wind``: a windy flight replays exactly."""
+    from mjflap.logs import replay
+    from mjflap.logs.flightlog import FlightLog
+
+    sim = load_simulation(wind=(0.2, 0.0, -0.1))
+    np.testing.assert_array_equal(sim.wind, [0.2, 0.0, -0.1])
+    path = tmp_path / "windy.mcap"
+    with FlightLog(path, sim) as log:
+        sim.add_observer(log)
+        sim.run(0.5)
+    assert replay.verify(replay.read_log(path))["identical"]
+
+
+def test_set_state_checks_its_arguments():
+    sim = load_simulation()
+    with pytest.raises(InputError, match="qpos must be 13"):
+        sim.set_state(qpos=np.zeros(3))
+    with pytest.raises(InputError, match="qvel"):
+        sim.set_state(qvel=np.full(sim.model.nv, np.nan))
+    with pytest.raises(InputError, match="time"):
+        sim.set_state(time=float("inf"))
+
+
 @pytest.mark.parametrize("left", [None, "table2"])
 def test_kernel_controls_equal_actuation(left):
     """The kernel's inlined actuation (evaluated once when both sides share the
@@ -490,5 +688,5 @@ def test_step_kernels_compiled_without_reference_counting():
     """The per-step kernels only read and write views of existing arrays; with
     NRT on, every view and argument costs an atomic incref/decref pair (measured:
     a third of the kernel's time), so they are compiled with _nrt=False."""
-    for fn in (_step_kernel, _run_steps):
+    for fn in (step_kernel, run_steps):
         assert fn.targetoptions.get("_nrt") is False

@@ -56,20 +56,35 @@ TORQUE_TERMS = tuple(f"tt_{n}" for n in FORCE_TERMS) + tuple(f"rt_{n}" for n in 
 #: The five quasi-steady forces of eq 2.3 and the columns of each.
 GROUPS = {"tc": (0, 1), "td": (2, 3), "rc": (4,), "am": (5, 6, 7), "rd": (8,)}
 GROUP_NAMES = tuple(GROUPS)
-#: first column of each eq 2.3 group (tc, td, rc, am, rd), then the end
-_GROUP_BOUNDS = np.array([0, 2, 4, 5, 8, 9])
+
 _ONES3 = np.ones(3)
 
 HALF_PI = 0.5 * math.pi
 
+__all__ = ["FORCE_TERMS", "GROUPS", "GROUP_NAMES", "HALF_PI", "StripWeights", "TORQUE_TERMS",
+           "UNIT_SCALE", "accumulate_loads", "force_matrix", "loads", "regressors",
+           "sample_regressors", "still_air_loads_from_angles", "torque_matrix"]
+
 
 @dataclass(frozen=True)
 class StripWeights:
-    """Normalised strip weights of a planform for the regressor sums, each (S,).
+    """Normalised strip weights of a planform for the regressor sums.
 
-    ``a_force = c dr / sum(c r^2 dr)``, ``a_torque = c dr r / sum(c r^3 dr)``
-    (tc, td); ``b_force = c^2 dr / sum(c^2 r dr)``, ``b_torque = c^2 dr r /
-    sum(c^2 r^2 dr)`` (rc, am1, am2).
+    With these weights the strip sums equal the lumped eq 2.6 forms exactly
+    when the pivot is at rest (module docstring).
+
+    Parameters
+    ----------
+    r : ndarray, shape (S,)
+        Strip radii from the pivot [m].
+    a_force : ndarray, shape (S,)
+        ``c dr / sum(c r^2 dr)`` (tc, td force) [1/m^2].
+    a_torque : ndarray, shape (S,)
+        ``c dr r / sum(c r^3 dr)`` (tc, td translational torque) [1/m^2].
+    b_force : ndarray, shape (S,)
+        ``c^2 dr / sum(c^2 r dr)`` (rc, am1, am2 force) [1/m].
+    b_torque : ndarray, shape (S,)
+        ``c^2 dr r / sum(c^2 r^2 dr)`` (rc, am1, am2 translational torque) [1/m].
     """
 
     r: np.ndarray
@@ -80,6 +95,18 @@ class StripWeights:
 
     @classmethod
     def from_planform(cls, planform: Planform) -> StripWeights:
+        """Weights of a planform's strips.
+
+        Parameters
+        ----------
+        planform : Planform
+            Strip radii ``r``, chords ``chord`` and widths ``dr`` [m].
+
+        Returns
+        -------
+        StripWeights
+            The normalised weights.
+        """
         r, c, dr = planform.r, planform.chord, planform.dr
         wa, wb = c * dr, c * c * dr
         return cls(
@@ -204,9 +231,32 @@ def _sample_strips(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, 
 
 
 @njit(inline="always")
-def _sample(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, kf, kt, still):
-    """Regressors of one sample: kf (2, 9) force and kt (2, 9) translational-torque
-    kernels in the wing frame (x, y rows; z is zero)."""
+def sample_regressors(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, kf, kt,
+                      still):  # pragma: no cover - compiled
+    """Regressors of one sample (compiled; inlined by its callers).
+
+    The one source of the eq 2.6/2.8 regressors: the batch functions of this
+    module and MuJoCo's per-step kernel (:mod:`mjflap.sim.kernel`) call it.
+
+    Parameters
+    ----------
+    omega, domega : ndarray, shape (3,)
+        Wing angular velocity [rad/s] and acceleration [rad/s^2], wing frame.
+    dalpha, ddalpha : float
+        Feathering rate [rad/s] and acceleration [rad/s^2].
+    vel, acc : ndarray, shape (3,)
+        Pivot velocity relative to the air [m/s] and pivot acceleration
+        [m/s^2], wing frame (read only when ``still`` is false).
+    r, aw, at, bw, bt : ndarray, shape (S,)
+        Strip radii [m] and normalised weights of :class:`StripWeights`
+        (``r``, ``a_force``, ``a_torque``, ``b_force``, ``b_torque``).
+    kf, kt : ndarray, shape (2, 9)
+        Receive the force and translational-torque regressors (rows chordwise
+        x, normal y; columns :data:`FORCE_TERMS`); their x rows of rc, am and
+        rd (columns 4-8) are zero.
+    still : bool
+        Pivot at rest in still air: the exact lumped forms of eq 2.6 (strips unused).
+    """
     if still:
         _sample_still(omega, domega, dalpha, ddalpha, kf, kt)
     else:
@@ -215,13 +265,9 @@ def _sample(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, kf, kt,
 
 @njit()
 def _batch(omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, still, kf, kt):
-    if still:
-        for n in range(omega.shape[0]):
-            _sample_still(omega[n], domega[n], dalpha[n], ddalpha[n], kf[n], kt[n])
-    else:
-        for n in range(omega.shape[0]):
-            _sample_strips(omega[n], domega[n], dalpha[n], ddalpha[n], vel[n], acc[n], r, aw,
-                           at, bw, bt, kf[n], kt[n])
+    for n in range(omega.shape[0]):
+        sample_regressors(omega[n], domega[n], dalpha[n], ddalpha[n], vel[n], acc[n], r, aw, at,
+                          bw, bt, kf[n], kt[n], still)
 
 
 def regressors(
@@ -233,13 +279,28 @@ def regressors(
     pivot_velocity: np.ndarray | None = None,
     pivot_acceleration: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Force and translational-torque regressor kernels, each (N, 2, 9), wing frame.
+    """Force and translational-torque regressor kernels k_f (eq 2.7) and k_t (eq 2.13).
 
-    angular_velocity, angular_acceleration: (N, 3) wing frame [rad/s, rad/s^2];
-    feathering_rate / _acceleration: (N,) [rad/s, rad/s^2]; pivot_velocity
-    relative to the air and pivot_acceleration: (N, 3) wing frame [m/s, m/s^2],
-    None for a pivot at rest in still air (the exact lumped forms of eq 2.6).
-    Row 0 is the chordwise x component, row 1 the normal y component.
+    Parameters
+    ----------
+    angular_velocity, angular_acceleration : ndarray, shape (N, 3)
+        Wing angular velocity [rad/s] and acceleration [rad/s^2], wing frame.
+    feathering_rate, feathering_acceleration : ndarray, shape (N,)
+        dalpha/dt [rad/s] and d^2alpha/dt^2 [rad/s^2].
+    weights : StripWeights
+        Strip weights of the planform (used when the pivot moves).
+    pivot_velocity : ndarray, shape (N, 3), optional
+        Pivot velocity relative to the air, wing frame [m/s].
+    pivot_acceleration : ndarray, shape (N, 3), optional
+        Pivot acceleration, wing frame [m/s^2]. Both None: the pivot is at rest
+        in still air (the exact lumped forms of eq 2.6).
+
+    Returns
+    -------
+    kf, kt : ndarray, shape (N, 2, 9)
+        Force and translational-torque regressors, wing frame; row 0 the
+        chordwise x component, row 1 the normal y component, columns
+        :data:`FORCE_TERMS`.
     """
     omega = np.ascontiguousarray(angular_velocity, float)
     n = omega.shape[0]
@@ -257,48 +318,138 @@ def regressors(
     return kf, kt
 
 
+#: global-frame scales of one wing alone (see :func:`accumulate_loads`)
+UNIT_SCALE = (1.0, 1.0, 1.0)
+
+
 @njit(inline="always")
-def _accumulate(n, rot, omega, kf, kt, fw, tw, lf, ltt, lrt, force_terms, torque_terms,
-                power_terms, force, torque, power, fscale, tscale, pscale):
-    """Regressors (kf, kt) x coefficients of sample n: per-term wing-frame force and
-    torque, rotated to the global frame by ``rot`` (3, 3); power -T.omega. Global
-    components are multiplied by fscale / tscale (3,) and power by pscale (ones for
-    one wing; 1 + d, 1 - d, 2 for a wing plus its mirror image by diag(d))."""
-    # wing-frame per-term loads; the eq 2.3 groups are contiguous column ranges
-    for g in range(5):
-        j0, j1 = _GROUP_BOUNDS[g], _GROUP_BOUNDS[g + 1]
-        f0 = f1 = t0 = t1 = t2 = 0.0
-        for j in range(j0, j1):
-            f0 += kf[0, j] * lf[j]
-            f1 += kf[1, j] * lf[j]
-            t0 -= kt[1, j] * ltt[j]
-            t1 += kt[0, j] * ltt[j]
-            t2 += kf[1, j] * lrt[j]
-        fw[g, 0], fw[g, 1] = f0, f1
-        tw[g, 0], tw[g, 1], tw[g, 2] = t0, t1, t2
-    p = 0.0
-    fx = fy = fz = tx = ty = tz = 0.0
-    for g in range(5):
-        pg = -pscale * (tw[g, 0] * omega[0] + tw[g, 1] * omega[1] + tw[g, 2] * omega[2])
-        power_terms[n, g] = pg
-        p += pg
-        f_0 = fscale[0] * (rot[0, 0] * fw[g, 0] + rot[0, 1] * fw[g, 1])
-        f_1 = fscale[1] * (rot[1, 0] * fw[g, 0] + rot[1, 1] * fw[g, 1])
-        f_2 = fscale[2] * (rot[2, 0] * fw[g, 0] + rot[2, 1] * fw[g, 1])
-        t_0 = tscale[0] * (rot[0, 0] * tw[g, 0] + rot[0, 1] * tw[g, 1] + rot[0, 2] * tw[g, 2])
-        t_1 = tscale[1] * (rot[1, 0] * tw[g, 0] + rot[1, 1] * tw[g, 1] + rot[1, 2] * tw[g, 2])
-        t_2 = tscale[2] * (rot[2, 0] * tw[g, 0] + rot[2, 1] * tw[g, 1] + rot[2, 2] * tw[g, 2])
-        force_terms[n, g, 0], force_terms[n, g, 1], force_terms[n, g, 2] = f_0, f_1, f_2
-        torque_terms[n, g, 0], torque_terms[n, g, 1], torque_terms[n, g, 2] = t_0, t_1, t_2
-        fx += f_0
-        fy += f_1
-        fz += f_2
-        tx += t_0
-        ty += t_1
-        tz += t_2
-    power[n] = p
-    force[n, 0], force[n, 1], force[n, 2] = fx, fy, fz
-    torque[n, 0], torque[n, 1], torque[n, 2] = tx, ty, tz
+def accumulate_loads(kf, kt, lf, ltt, lrt, rot, omega, flip, fscale, tscale, pscale,
+                     force_terms, torque_terms, power_terms):  # pragma: no cover - compiled
+    """Regressors x coefficients of one sample, per eq 2.3 term (compiled; inlined).
+
+    The one source of the term accumulation: the batch functions of this module
+    and MuJoCo's per-step kernel (:mod:`mjflap.sim.kernel`) call it. Wing-frame
+    force of term g ``F_g = sum_{j in g} k_f[:, j] l_f[j]`` (eq 2.7), torque
+    about the pivot ``T_g = (-sum k_t[y, j] l_tt[j], sum k_t[x, j] l_tt[j],
+    sum k_f[y, j] l_rt[j])`` (eq 2.12-2.13), power ``P_g = -T_g . omega``
+    (eq 2.14); then ``F_g, T_g`` rotated to the global frame. Every input is
+    read into registers first (the stores into the outputs would otherwise
+    force reloads: the compiler cannot tell the arrays apart). Terms in
+    :data:`GROUPS` order (tc 0-1, td 2-3, rc 4, am 5-7, rd 8); the x rows of
+    rc, am and rd are zero (:func:`sample_regressors`), so their x force and
+    y torque are exactly 0 and not summed.
+
+    Parameters
+    ----------
+    kf, kt : ndarray, shape (2, 9)
+        Force and translational-torque regressors of the sample.
+    lf, ltt, lrt : tuple of 9 float
+        Force, translational-torque and rotational-torque coefficients
+        (``CoefficientSet.force``, ``torque[:9]``, ``torque[9:]``).
+    rot : tuple of 9 float
+        Rotation wing frame -> global frame, row-major (T_w-g of eq 2.1).
+    omega : tuple of 3 float
+        Wing-frame angular velocity [rad/s] (power of eq 2.14).
+    flip : float
+        1.0, or -1.0 to map the loads of a mirror image back to the wing
+        before rotating (F_y, T_x, T_z negated: F = D F', T = -D T' with
+        D = diag(1, -1, 1)); the power is computed before (it is invariant).
+    fscale, tscale : tuple of 3 float
+        Global-frame scales of the force and torque components
+        (:data:`UNIT_SCALE` for one wing; 1 + d and 1 - d for a wing plus its
+        mirror image by diag(d)).
+    pscale : float
+        Scale of the power (1 or 2).
+    force_terms, torque_terms : ndarray, shape (15,)
+        Receive the global force [N] and torque [N m] of each term, flat (term, xyz).
+    power_terms : ndarray, shape (5,)
+        Receives the power of each term [W].
+
+    Returns
+    -------
+    tuple of 7 float
+        Sums over the terms: force (x, y, z) [N], torque (x, y, z) [N m], power [W].
+    """
+    a0, a1, a2, a3 = kf[0, 0], kf[0, 1], kf[0, 2], kf[0, 3]
+    n0, n1, n2, n3, n4 = kf[1, 0], kf[1, 1], kf[1, 2], kf[1, 3], kf[1, 4]
+    n5, n6, n7, n8 = kf[1, 5], kf[1, 6], kf[1, 7], kf[1, 8]
+    ta0, ta1, ta2, ta3 = kt[0, 0], kt[0, 1], kt[0, 2], kt[0, 3]
+    tn0, tn1, tn2, tn3, tn4 = kt[1, 0], kt[1, 1], kt[1, 2], kt[1, 3], kt[1, 4]
+    tn5, tn6, tn7, tn8 = kt[1, 5], kt[1, 6], kt[1, 7], kt[1, 8]
+    lf0, lf1, lf2, lf3, lf4, lf5, lf6, lf7, lf8 = lf
+    lt0, lt1, lt2, lt3, lt4, lt5, lt6, lt7, lt8 = ltt
+    lr0, lr1, lr2, lr3, lr4, lr5, lr6, lr7, lr8 = lrt
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
+    om0, om1, om2 = omega
+    fs0, fs1, fs2 = fscale
+    ts0, ts1, ts2 = tscale
+    p_tot = 0.0
+    f0 = f1 = f2 = q0 = q1 = q2 = 0.0
+    for gi in range(5):
+        if gi == 0:
+            fx = 0.0 + a0 * lf0 + a1 * lf1
+            fy = 0.0 + n0 * lf0 + n1 * lf1
+            tx = 0.0 - tn0 * lt0 - tn1 * lt1
+            ty = 0.0 + ta0 * lt0 + ta1 * lt1
+            tz = 0.0 + n0 * lr0 + n1 * lr1
+        elif gi == 1:
+            fx = 0.0 + a2 * lf2 + a3 * lf3
+            fy = 0.0 + n2 * lf2 + n3 * lf3
+            tx = 0.0 - tn2 * lt2 - tn3 * lt3
+            ty = 0.0 + ta2 * lt2 + ta3 * lt3
+            tz = 0.0 + n2 * lr2 + n3 * lr3
+        elif gi == 2:
+            fx = 0.0
+            fy = 0.0 + n4 * lf4
+            tx = 0.0 - tn4 * lt4
+            ty = 0.0
+            tz = 0.0 + n4 * lr4
+        elif gi == 3:
+            fx = 0.0
+            fy = 0.0 + n5 * lf5 + n6 * lf6 + n7 * lf7
+            tx = 0.0 - tn5 * lt5 - tn6 * lt6 - tn7 * lt7
+            ty = 0.0
+            tz = 0.0 + n5 * lr5 + n6 * lr6 + n7 * lr7
+        else:
+            fx = 0.0
+            fy = 0.0 + n8 * lf8
+            tx = 0.0 - tn8 * lt8
+            ty = 0.0
+            tz = 0.0 + n8 * lr8
+        pw = -pscale * (tx * om0 + ty * om1 + tz * om2)
+        power_terms[gi] = pw
+        p_tot += pw
+        fy *= flip
+        tx *= flip
+        tz *= flip
+        g0 = fs0 * (r00 * fx + r01 * fy)
+        g1 = fs1 * (r10 * fx + r11 * fy)
+        g2 = fs2 * (r20 * fx + r21 * fy)
+        h0 = ts0 * (r00 * tx + r01 * ty + r02 * tz)
+        h1 = ts1 * (r10 * tx + r11 * ty + r12 * tz)
+        h2 = ts2 * (r20 * tx + r21 * ty + r22 * tz)
+        j = 3 * gi
+        force_terms[j], force_terms[j + 1], force_terms[j + 2] = g0, g1, g2
+        torque_terms[j], torque_terms[j + 1], torque_terms[j + 2] = h0, h1, h2
+        f0 += g0
+        f1 += g1
+        f2 += g2
+        q0 += h0
+        q1 += h1
+        q2 += h2
+    return f0, f1, f2, q0, q1, q2, p_tot
+
+
+@njit(inline="always")
+def _nine(a):  # pragma: no cover - compiled
+    return a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8]
+
+
+@njit(inline="always")
+def _store(n, sums, force, torque, power):  # pragma: no cover - compiled
+    force[n, 0], force[n, 1], force[n, 2] = sums[0], sums[1], sums[2]
+    torque[n, 0], torque[n, 1], torque[n, 2] = sums[3], sums[4], sums[5]
+    power[n] = sums[6]
 
 
 # The batch kernels never allocate (scratch arrays come in), so they are compiled
@@ -306,36 +457,44 @@ def _accumulate(n, rot, omega, kf, kt, fw, tw, lf, ltt, lrt, force_terms, torque
 # per array view per sample (as in mjflap.sim).
 @njit(_nrt=False)
 def _loads(rot, omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, still, lf, ltt,
-           lrt, kf, kt, fw, tw, force_terms, torque_terms, power_terms, force, torque, power):
-    """Fused regressors x coefficients for N samples: per-term loads (N, 5, 3)
+           lrt, kf, kt, force_terms, torque_terms, power_terms, force, torque, power):
+    """Fused regressors x coefficients for N samples: per-term loads (N, 15)
     force and torque in the global frame (via rot), (N, 5) power, and their
-    sums over the terms (N, 3), (N, 3), (N,). kf, kt (2, 9), fw, tw (5, 3): scratch."""
+    sums over the terms (N, 3), (N, 3), (N,). kf, kt (2, 9): scratch."""
+    lf9, lt9, lr9 = _nine(lf), _nine(ltt), _nine(lrt)
     for n in range(omega.shape[0]):
-        if still:
-            _sample_still(omega[n], domega[n], dalpha[n], ddalpha[n], kf, kt)
-        else:
-            _sample_strips(omega[n], domega[n], dalpha[n], ddalpha[n], vel[n], acc[n], r, aw,
-                           at, bw, bt, kf, kt)
-        _accumulate(n, rot[n], omega[n], kf, kt, fw, tw, lf, ltt, lrt, force_terms,
-                    torque_terms, power_terms, force, torque, power, _ONES3, _ONES3, 1.0)
+        sample_regressors(omega[n], domega[n], dalpha[n], ddalpha[n], vel[n], acc[n], r, aw, at,
+                          bw, bt, kf, kt, still)
+        m = rot[n]
+        sums = accumulate_loads(kf, kt, lf9, lt9, lr9,
+                                (m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2], m[2, 0],
+                                 m[2, 1], m[2, 2]), (omega[n, 0], omega[n, 1], omega[n, 2]),
+                                1.0, UNIT_SCALE, UNIT_SCALE, 1.0, force_terms[n],
+                                torque_terms[n], power_terms[n])
+        _store(n, sums, force, torque, power)
 
 
 @njit(_nrt=False)
-def _loads_eq21(theta_sp, sin, cos, rates, accs, lf, ltt, lrt, kf, kt, fw, tw, rot, omega,
-                domega, fscale, tscale, pscale, force_terms, torque_terms, power_terms, force,
-                torque, power):
+def _loads_eq21(theta_sp, sin, cos, rates, accs, lf, ltt, lrt, kf, kt, rot, omega, domega,
+                fscale, tscale, pscale, force_terms, torque_terms, power_terms, force, torque,
+                power):
     """:func:`_loads` in still air straight from the sines and cosines (3, N) of the
     eq 2.1 angles (vectorised by numpy outside), their rates and accelerations:
     T_w-g, omega and domega per sample in scratch (rot (3, 3), omega, domega (3,))."""
     csp, ssp = math.cos(theta_sp), math.sin(theta_sp)
+    lf9, lt9, lr9 = _nine(lf), _nine(ltt), _nine(lrt)
+    fs = (fscale[0], fscale[1], fscale[2])
+    ts = (tscale[0], tscale[1], tscale[2])
     for n in range(sin.shape[1]):
         eq21_sample_sincos(csp, ssp, sin[0, n], cos[0, n], sin[1, n], cos[1, n], sin[2, n],
-                        cos[2, n], rates, accs, n, rot, omega, domega)
+                           cos[2, n], rates, accs, n, rot, omega, domega)
         _sample_still(omega, domega, rates[2, n], accs[2, n], kf, kt)
-        _accumulate(n, rot, omega, kf, kt, fw, tw, lf, ltt, lrt, force_terms, torque_terms,
-                    power_terms, force, torque, power, fscale, tscale, pscale)
-
-
+        sums = accumulate_loads(kf, kt, lf9, lt9, lr9,
+                                (rot[0, 0], rot[0, 1], rot[0, 2], rot[1, 0], rot[1, 1],
+                                 rot[1, 2], rot[2, 0], rot[2, 1], rot[2, 2]),
+                                (omega[0], omega[1], omega[2]), 1.0, fs, ts, pscale,
+                                force_terms[n], torque_terms[n], power_terms[n])
+        _store(n, sums, force, torque, power)
 
 
 def _outputs(n: int) -> tuple[np.ndarray, ...]:
@@ -344,15 +503,47 @@ def _outputs(n: int) -> tuple[np.ndarray, ...]:
             np.empty((n, 3)), np.empty(n))
 
 
-def _scratch() -> tuple[np.ndarray, ...]:
-    return np.empty((2, 9)), np.empty((2, 9)), np.empty((5, 3)), np.empty((5, 3))
+def _flat_terms(out: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """The outputs with the (n, 5, 3) term arrays seen as (n, 15) (views)."""
+    n = out[0].shape[0]
+    return (out[0].reshape(n, 15), out[1].reshape(n, 15)) + out[2:]
 
 
 def loads(rot, omega, domega, dalpha, ddalpha, weights: StripWeights, lf, ltt, lrt,
           pivot_velocity=None, pivot_acceleration=None):
-    """Per-term global force/torque (N, 5, 3) and power (N, 5) of one wing, then
-    their totals (N, 3), (N, 3), (N,); see :func:`regressors` for the inputs and
-    :mod:`mjflap.core.aero` for the meaning."""
+    """Per-term global loads of one wing and their totals (eq 2.3-2.14).
+
+    Regressors (:func:`regressors`) times coefficients, rotated to the global
+    frame; see :mod:`mjflap.core.aero` for the meaning.
+
+    Parameters
+    ----------
+    rot : ndarray, shape (N, 3, 3)
+        T_w-g of eq 2.1 (wing frame -> global frame).
+    omega, domega : ndarray, shape (N, 3)
+        Wing angular velocity [rad/s] and acceleration [rad/s^2], wing frame.
+    dalpha, ddalpha : ndarray, shape (N,)
+        Feathering rate [rad/s] and acceleration [rad/s^2].
+    weights : StripWeights
+        Strip weights of the planform (used when the pivot moves).
+    lf, ltt, lrt : ndarray, shape (9,)
+        Force, translational-torque and rotational-torque coefficients.
+    pivot_velocity, pivot_acceleration : ndarray, shape (N, 3), optional
+        Pivot velocity relative to the air [m/s] and acceleration [m/s^2],
+        wing frame; both None for a pivot at rest in still air.
+
+    Returns
+    -------
+    force_terms, torque_terms : ndarray, shape (N, 5, 3)
+        Global force [N] and torque about the pivot [N m] of each eq 2.3 term
+        (:data:`GROUP_NAMES` order).
+    power_terms : ndarray, shape (N, 5)
+        Power of each term, eq 2.14 [W].
+    force, torque : ndarray, shape (N, 3)
+        Their sums over the terms [N, N m].
+    power : ndarray, shape (N,)
+        Total power [W].
+    """
     omega = np.ascontiguousarray(omega, float)
     n = omega.shape[0]
     still = pivot_velocity is None and pivot_acceleration is None
@@ -364,17 +555,38 @@ def loads(rot, omega, domega, dalpha, ddalpha, weights: StripWeights, lf, ltt, l
            np.ascontiguousarray(dalpha, float), np.ascontiguousarray(ddalpha, float), vel, acc,
            weights.r, weights.a_force, weights.a_torque, weights.b_force, weights.b_torque,
            still, np.ascontiguousarray(lf, float), np.ascontiguousarray(ltt, float),
-           np.ascontiguousarray(lrt, float), *_scratch(), *out)
+           np.ascontiguousarray(lrt, float), np.empty((2, 9)), np.empty((2, 9)),
+           *_flat_terms(out))
     return out
 
 
 def still_air_loads_from_angles(theta_sp: float, angles: np.ndarray, rates: np.ndarray,
                                 accelerations: np.ndarray, lf, ltt, lrt,
                                 mirror_diagonal: np.ndarray | None = None):
-    """:func:`loads` of a right wing whose pivot is at rest in still air, straight
-    from eq 2.1 angles, rates and accelerations, each (3, N) rows phi, theta, alpha.
-    With ``mirror_diagonal`` d, the loads of the wing plus its mirror image by
-    diag(d) (forces scaled by 1 + d, pseudovector torques by 1 - d, power by 2)."""
+    """:func:`loads` of a right wing whose pivot is at rest in still air, from eq 2.1 angles.
+
+    T_w-g (eq 2.1) and the wing-frame angular velocity and acceleration (eq 2.2)
+    are computed per sample in the same compiled pass.
+
+    Parameters
+    ----------
+    theta_sp : float
+        Stroke-plane angle [rad].
+    angles, rates, accelerations : ndarray, shape (3, N)
+        Rows phi, theta, alpha [rad], their rates [rad/s] and accelerations [rad/s^2].
+    lf, ltt, lrt : ndarray, shape (9,)
+        Force, translational-torque and rotational-torque coefficients.
+    mirror_diagonal : ndarray, shape (3,), optional
+        With d given, the loads of the wing plus its mirror image by diag(d),
+        global frame (forces scaled by 1 + d, pseudovector torques by 1 - d,
+        power by 2).
+
+    Returns
+    -------
+    tuple of ndarray
+        As :func:`loads`: force_terms, torque_terms (N, 5, 3), power_terms
+        (N, 5), force, torque (N, 3), power (N,), global frame [N, N m, W].
+    """
     out = _outputs(angles.shape[1])
     if mirror_diagonal is None:
         fscale, tscale, pscale = _ONES3, _ONES3, 1.0
@@ -383,8 +595,9 @@ def still_air_loads_from_angles(theta_sp: float, angles: np.ndarray, rates: np.n
         fscale, tscale, pscale = 1.0 + d, 1.0 - d, 2.0
     _loads_eq21(float(theta_sp), np.sin(angles), np.cos(angles), rates, accelerations,
                 np.ascontiguousarray(lf, float), np.ascontiguousarray(ltt, float),
-                np.ascontiguousarray(lrt, float), *_scratch(), np.empty((3, 3)), np.empty(3),
-                np.empty(3), fscale, tscale, pscale, *out)
+                np.ascontiguousarray(lrt, float), np.empty((2, 9)), np.empty((2, 9)),
+                np.empty((3, 3)), np.empty(3), np.empty(3), fscale, tscale, pscale,
+                *_flat_terms(out))
     return out
 
 
@@ -393,17 +606,38 @@ def _zeros3(n: int) -> np.ndarray:
 
 
 def force_matrix(kf: np.ndarray) -> np.ndarray:
-    """k_fl of eq 2.7 in the wing frame, (N, 3, 9) (z row zero)."""
+    """k_fl of eq 2.7 in the wing frame (z row zero).
+
+    Parameters
+    ----------
+    kf : ndarray, shape (..., 2, 9)
+        Force regressors of :func:`regressors`.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 9)
+        ``F = k_fl @ l_f`` gives the wing-frame force [N].
+    """
     out = np.zeros(kf.shape[:-2] + (3, 9))
     out[..., :2, :] = kf
     return out
 
 
 def torque_matrix(kf: np.ndarray, kt: np.ndarray) -> np.ndarray:
-    """k_t of eq 2.12-2.13 in the wing frame, (N, 3, 18).
+    """k_t of eq 2.12-2.13 in the wing frame.
 
     Translational torque (columns 0-8) is e_z x (force at radius r_p):
     (-F_y, F_x, 0) r_p; rotational torque (columns 9-17) is c_p F_y about z.
+
+    Parameters
+    ----------
+    kf, kt : ndarray, shape (..., 2, 9)
+        Force and translational-torque regressors of :func:`regressors`.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 18)
+        ``T = k_t @ l_t`` gives the wing-frame torque about the pivot [N m].
     """
     out = np.zeros(kf.shape[:-2] + (3, 18))
     out[..., 0, :9] = -kt[..., 1, :]

@@ -59,50 +59,95 @@ FEEDFORWARD_SAMPLES = 1024
 #: body, disturbed; the requirement is 0.1 deg).
 FEEDFORWARD_TOLERANCE = 1e-5
 
+__all__ = ["Actuation", "FEEDFORWARD_HARMONICS", "FEEDFORWARD_SAMPLES", "FEEDFORWARD_TOLERANCE",
+           "SERIES_C0", "SERIES_COEF", "SERIES_FREQ", "feedforward_harmonics",
+           "fourier_controls", "scatter_controls", "series_size"]
+
 _TWO_PI = 2.0 * math.pi
 
+#: Layout of a packed actuation series (:attr:`Actuation.series`), float64:
+#: frequencies (2,) [Hz], then constant terms c0 (2, 3, 2) [side, joint,
+#: (angle [rad], torque [N m])], then harmonic coefficients (2, H, 3, 4) [side,
+#: harmonic k+1, joint, (a_q, b_q [rad], a_ff, b_ff [N m])], C order.
+SERIES_FREQ, SERIES_C0, SERIES_COEF = 0, 2, 14
 
-@njit()
-def _evaluate(t, freq, c0, coef, out, same):  # pragma: no cover - compiled
-    """Reference angles, rates and feedforward at time t.
 
-    freq (2,) [Hz]; c0 (2, 3, 2) constant terms (angle, torque); coef
-    (2, H, 3, 4) harmonic k+1 coefficients (a_q, b_q, a_ff, b_ff); out (3, 6):
-    rows angle, rate, torque; columns right (phi, theta, alpha), left (...).
-    same: both sides have the same frequency and coefficients (the default
-    mirror image): the left columns are copies of the right ones.
+def series_size(harmonics: int) -> int:
+    """Length of a packed actuation series (:data:`SERIES_COEF`).
 
-    The harmonics come from one sin/cos per side by the angle-addition
-    (complex rotation) recurrence; the sums run in registers.
+    Parameters
+    ----------
+    harmonics : int
+        Harmonics H of the series.
+
+    Returns
+    -------
+    int
+        ``14 + 24 H`` doubles.
     """
-    nh = coef.shape[1]
+    return SERIES_COEF + 2 * harmonics * 12
+
+
+@njit(inline="always")
+def fourier_controls(t, series, nh, same, out):  # pragma: no cover - compiled
+    """Reference angles, rates and feedforward torques at time t (compiled; inlined).
+
+    The one source of the Fourier actuation: :class:`Actuation` and MuJoCo's
+    per-step kernel (:mod:`mjflap.sim.kernel`, on the series packed into its
+    parameters) call it. Per side s the harmonics k = 1..H come from one
+    sin/cos of the phase by the angle-addition (complex rotation) recurrence;
+    the sums run in registers (stored once at the end)::
+
+        q(t)    = a0 + sum_k a_k cos(2 pi k f t) + b_k sin(2 pi k f t)
+        dq/dt   = sum_k 2 pi k f (b_k cos - a_k sin)
+        tau(t)  = c_ff + sum_k a_ff,k cos + b_ff,k sin
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    series : ndarray, shape (>= 14 + 24 nh,)
+        Packed series, layout :data:`SERIES_FREQ`, :data:`SERIES_C0`,
+        :data:`SERIES_COEF`.
+    nh : int
+        Harmonics H of the series.
+    same : bool
+        Both sides have the same frequency and coefficients (the default
+        mirror image): the right side is evaluated and copied to the left.
+    out : ndarray, shape (3, 6)
+        Receives rows angle [rad], rate [rad/s], feedforward torque [N m];
+        columns right (phi, theta, alpha), left (phi, theta, alpha).
+    """
     for s in range(1 if same else 2):
-        phase = freq[s] * t
+        f = series[SERIES_FREQ + s]
+        phase = f * t
         phase -= math.floor(phase)
         th = _TWO_PI * phase
         c1 = math.cos(th)
         s1 = math.sin(th)
-        w = _TWO_PI * freq[s]
-        q0, q1, q2 = c0[s, 0, 0], c0[s, 1, 0], c0[s, 2, 0]
+        w = _TWO_PI * f
+        c = SERIES_C0 + 6 * s
+        q0, q1, q2 = series[c], series[c + 2], series[c + 4]
         r0 = r1 = r2 = 0.0
-        u0, u1, u2 = c0[s, 0, 1], c0[s, 1, 1], c0[s, 2, 1]
+        u0, u1, u2 = series[c + 1], series[c + 3], series[c + 5]
         ck = 1.0
         sk = 0.0
         for k in range(nh):
             ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
             wk = w * (k + 1)
-            aq, bq = coef[s, k, 0, 0], coef[s, k, 0, 1]
+            b = SERIES_COEF + 12 * (s * nh + k)
+            aq, bq = series[b], series[b + 1]
             q0 += aq * ck + bq * sk
             r0 += wk * (bq * ck - aq * sk)
-            u0 += coef[s, k, 0, 2] * ck + coef[s, k, 0, 3] * sk
-            aq, bq = coef[s, k, 1, 0], coef[s, k, 1, 1]
+            u0 += series[b + 2] * ck + series[b + 3] * sk
+            aq, bq = series[b + 4], series[b + 5]
             q1 += aq * ck + bq * sk
             r1 += wk * (bq * ck - aq * sk)
-            u1 += coef[s, k, 1, 2] * ck + coef[s, k, 1, 3] * sk
-            aq, bq = coef[s, k, 2, 0], coef[s, k, 2, 1]
+            u1 += series[b + 6] * ck + series[b + 7] * sk
+            aq, bq = series[b + 8], series[b + 9]
             q2 += aq * ck + bq * sk
             r2 += wk * (bq * ck - aq * sk)
-            u2 += coef[s, k, 2, 2] * ck + coef[s, k, 2, 3] * sk
+            u2 += series[b + 10] * ck + series[b + 11] * sk
         j = 3 * s
         out[0, j], out[0, j + 1], out[0, j + 2] = q0, q1, q2
         out[1, j], out[1, j + 1], out[1, j + 2] = r0, r1, r2
@@ -113,20 +158,57 @@ def _evaluate(t, freq, c0, coef, out, same):  # pragma: no cover - compiled
                 out[r, 3 + j] = out[r, j]
 
 
-@njit()
-def _apply(ctrl, t, freq, c0, coef, out, act, same):  # pragma: no cover - compiled
-    """:func:`_evaluate` and scatter into ``ctrl`` by ``act`` (3, 6) actuator ids."""
-    _evaluate(t, freq, c0, coef, out, same)
+@njit(inline="always")
+def scatter_controls(ctrl, ids, out):  # pragma: no cover - compiled
+    """Write the (3, 6) references of :func:`fourier_controls` into the controls.
+
+    Parameters
+    ----------
+    ctrl : ndarray, shape (nu,)
+        ``data.ctrl`` (or a view of it).
+    ids : ndarray of int64, shape (18,)
+        Actuator ids, flat (3, 6) :attr:`Actuation.actuator_ids`: position,
+        velocity and feedforward actuators of the six hinges.
+    out : ndarray, shape (3, 6)
+        The references (rows angle, rate, torque).
+    """
     for r in range(3):
         for i in range(6):
-            ctrl[act[r, i]] = out[r, i]
+            ctrl[ids[6 * r + i]] = out[r, i]
+
+
+@njit()
+def _apply(ctrl, t, series, nh, out, ids, same):  # pragma: no cover - compiled
+    fourier_controls(t, series, nh, same, out)
+    scatter_controls(ctrl, ids, out)
+
+
+@njit()
+def _evaluate(t, series, nh, out, same):  # pragma: no cover - compiled
+    fourier_controls(t, series, nh, same, out)
 
 
 def feedforward_harmonics(tau: np.ndarray, c0: np.ndarray, ab: np.ndarray,
                           tolerance: float = FEEDFORWARD_TOLERANCE) -> int:
-    """Fewest harmonics (1..len(ab)) of the series c0 + sum_k a_k cos + b_k sin
-    whose largest deviation from the uniform samples ``tau`` (n, 3) of one
-    period is at most ``tolerance`` times each joint's peak |tau|."""
+    """Fewest harmonics of a torque series that reproduce its samples.
+
+    Parameters
+    ----------
+    tau : ndarray, shape (n, 3)
+        Joint torques [N m] on a uniform grid of one period.
+    c0 : ndarray, shape (3,)
+        Constant term of the series [N m].
+    ab : ndarray, shape (H, 3, 2)
+        Cosine and sine coefficients of harmonics 1..H [N m].
+    tolerance : float
+        Allowed largest deviation, as a fraction of each joint's peak |tau|.
+
+    Returns
+    -------
+    int
+        The fewest harmonics (1..H) of ``c0 + sum_k a_k cos + b_k sin`` within
+        ``tolerance``; H if none is.
+    """
     n = tau.shape[0]
     th = _TWO_PI * np.arange(n) / n
     k = np.arange(1, ab.shape[0] + 1)
@@ -154,15 +236,29 @@ def _fourier_coefficients(kin: WingKinematics) -> tuple[np.ndarray, np.ndarray] 
     return a0, ab
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
 class Actuation:
     """Controls that make the wing hinges track prescribed kinematics.
 
-    model: an mjflap insect model (checked with :func:`mjflap.sim.model.check_model`).
-    kinematics_right: eq 2.1 kinematics of the right wing.
-    kinematics_left: of the left wing; default the mirror image of the right
-        (same joint angles, which the model's mirrored axes turn into a mirror
-        motion).
-    feedforward: add the inverse-dynamics torque (recommended).
+    Fourier kinematics are packed into one series (:attr:`series`) evaluated by
+    :func:`fourier_controls`; other series take a numpy path (:attr:`fast` false).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        An mjflap insect model (checked with :func:`mjflap.sim.model.check_model`).
+    kinematics_right : WingKinematics
+        Eq 2.1 kinematics of the right wing.
+    kinematics_left : WingKinematics, optional
+        Of the left wing; default the mirror image of the right (same joint
+        angles, which the model's mirrored axes turn into a mirror motion).
+    feedforward : bool
+        Add the inverse-dynamics torque (recommended).
     """
 
     def __init__(self, model: mujoco.MjModel, kinematics_right: WingKinematics,
@@ -180,39 +276,66 @@ class Actuation:
         self.feedforward = feedforward
         name2id = mujoco.mj_name2id
         act = mujoco.mjtObj.mjOBJ_ACTUATOR
-        self._act = np.array(
+        ids = np.array(
             [[name2id(model, act, n) for n in names]
              for names in (POSITION_ACTUATORS, VELOCITY_ACTUATORS, FEEDFORWARD_ACTUATORS)],
             dtype=np.int64)
+        # the compiled calls get writable arrays (numba's dispatcher takes a slow
+        # path for read-only ones); the properties hand out read-only views
+        self._ids, self._ids_flat = ids, ids.reshape(-1)
         jid = [name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in WING_JOINTS]
         self.qpos_adr = np.array([model.jnt_qposadr[j] for j in jid], dtype=np.int64)
         self.dof_adr = np.array([model.jnt_dofadr[j] for j in jid], dtype=np.int64)
-        self._freq = np.array([k.frequency for k in self.kinematics])
+        freq = np.array([k.frequency for k in self.kinematics])
 
         fourier = [_fourier_coefficients(k) for k in self.kinematics]
         self.fast = all(f is not None for f in fourier)
         nh_kin = max((f[1].shape[0] for f in fourier if f is not None), default=0)
-        ff = [self._fit_feedforward(s) for s in range(2)] if feedforward else []
+        ff = [self._fit_feedforward(s, freq[s]) for s in range(2)] if feedforward else []
         #: harmonics kept in the feedforward series (:data:`FEEDFORWARD_TOLERANCE`)
         self.feedforward_harmonics = max((ab.shape[0] for _, ab in ff), default=0)
         nh = max(nh_kin, self.feedforward_harmonics, 1)
-        self._c0 = np.zeros((2, 3, 2))
-        self._coef = np.zeros((2, nh, 3, 4))
+        series = np.zeros(series_size(nh))
+        series[SERIES_FREQ:SERIES_C0] = freq
+        c0 = series[SERIES_C0:SERIES_COEF].reshape(2, 3, 2)
+        coef = series[SERIES_COEF:].reshape(2, nh, 3, 4)
         for s, f in enumerate(fourier):
             if f is not None:
-                self._c0[s, :, 0] = f[0]
-                self._coef[s, : f[1].shape[0], :, 0:2] = f[1]
-        for s, (c0, ab) in enumerate(ff):
-            self._c0[s, :, 1] = c0
-            self._coef[s, :ab.shape[0], :, 2:4] = ab
+                c0[s, :, 0] = f[0]
+                coef[s, : f[1].shape[0], :, 0:2] = f[1]
+        for s, (c, ab) in enumerate(ff):
+            c0[s, :, 1] = c
+            coef[s, :ab.shape[0], :, 2:4] = ab
+        self._series, self._nh = series, nh
         #: both sides follow the same series (the default mirror image): evaluated once
-        self.same_sides = bool(self._freq[0] == self._freq[1]
-                               and np.array_equal(self._c0[0], self._c0[1])
-                               and np.array_equal(self._coef[0], self._coef[1]))
+        self.same_sides = bool(freq[0] == freq[1] and np.array_equal(c0[0], c0[1])
+                               and np.array_equal(coef[0], coef[1]))
         self._out = np.zeros((3, 6))
         self._data_cache: tuple[mujoco.MjData, np.ndarray] | None = None
-        _apply(np.zeros(model.nu), 0.0, self._freq, self._c0, self._coef, self._out, self._act,
-               self.same_sides)
+        _apply(np.zeros(model.nu), 0.0, series, nh, self._out, self._ids_flat, self.same_sides)
+
+    @property
+    def series(self) -> np.ndarray:
+        """The packed Fourier series (read-only), layout :data:`SERIES_FREQ`,
+        :data:`SERIES_C0`, :data:`SERIES_COEF`: the input of :func:`fourier_controls`."""
+        return _read_only(self._series)
+
+    @property
+    def harmonics(self) -> int:
+        """Harmonics H of :attr:`series` (kinematics and feedforward, at least 1)."""
+        return self._nh
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        """(2,) wingbeat frequencies of the right and left wing [Hz] (a read-only view)."""
+        return _read_only(self._series[SERIES_FREQ:SERIES_C0])
+
+    @property
+    def actuator_ids(self) -> np.ndarray:
+        """(3, 6) int64 actuator ids (read-only): rows position, velocity,
+        feedforward actuators; columns the hinges of
+        :data:`mjflap.sim.model.WING_JOINTS` (right phi, theta, alpha, left ...)."""
+        return _read_only(self._ids)
 
     # ------------------------------------------------------------------
     def _reference(self, side: int, time: np.ndarray):
@@ -220,7 +343,7 @@ class Actuation:
         return (np.stack(state.angles, -1), np.stack(state.rates, -1),
                 np.stack(state.accelerations, -1))
 
-    def _fit_feedforward(self, side: int) -> tuple[np.ndarray, np.ndarray]:
+    def _fit_feedforward(self, side: int, frequency: float) -> tuple[np.ndarray, np.ndarray]:
         """Fourier fit of the fixed-body inverse-dynamics torque of one side:
         (c0 (3,), ab (H, 3, 2)), H the fewest harmonics within
         :data:`FEEDFORWARD_TOLERANCE` of the samples (at most
@@ -231,7 +354,7 @@ class Actuation:
         if key >= 0:
             mujoco.mj_resetDataKeyframe(model, data, key)
         n = FEEDFORWARD_SAMPLES
-        time = np.arange(n) / (n * self._freq[side])
+        time = np.arange(n) / (n * frequency)
         q, qd, qdd = self._reference(side, time)
         cols = slice(3 * side, 3 * side + 3)
         tau = np.zeros((n, 3))
@@ -253,16 +376,40 @@ class Actuation:
 
     # ------------------------------------------------------------------
     def evaluate(self, t: float) -> np.ndarray:
-        """(3, 6) array: reference angle [rad], rate [rad/s] and feedforward
-        torque [N m] of the six joints (right phi, theta, alpha, left ...)."""
+        """References of the six hinges at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+
+        Returns
+        -------
+        ndarray, shape (3, 6)
+            Rows: reference angle [rad] (eq 2.1 phi, theta, alpha), rate
+            [rad/s] and feedforward torque [N m]; columns right phi, theta,
+            alpha, left phi, theta, alpha.
+        """
         out = np.zeros((3, 6))
-        _evaluate(float(t), self._freq, self._c0, self._coef, out, self.same_sides)
+        _evaluate(float(t), self._series, self._nh, out, self.same_sides)
         if not self.fast:
             self._slow_kinematics(float(t), out)
         return out
 
     def targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(q, qdot) reference of the six joints at time t [s], shapes (6,)."""
+        """Reference angles and rates of the six hinges.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+
+        Returns
+        -------
+        q, qdot : ndarray, shape (6,)
+            Reference angle [rad] and rate [rad/s], order of
+            :data:`mjflap.sim.model.WING_JOINTS`.
+        """
         out = self.evaluate(t)
         return out[0].copy(), out[1].copy()
 
@@ -272,23 +419,43 @@ class Actuation:
             out[0, 3 * s : 3 * s + 3] = q[0]
             out[1, 3 * s : 3 * s + 3] = qd[0]
 
-    def apply(self, data: mujoco.MjData, t: float | None = None) -> None:
-        """Write the controls for time ``t`` (default ``data.time``) into ``data.ctrl``."""
+    def apply(self, data: mujoco.MjData, t: float | None = None, *,
+              out: np.ndarray | None = None) -> None:
+        """Write the controls for time ``t`` into ``data.ctrl``.
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            Data of the model this actuation was built for.
+        t : float, optional
+            Time [s]; default ``data.time``.
+        out : ndarray, shape (3, 6), optional
+            Also receives the references (as :meth:`evaluate`).
+        """
         cache = self._data_cache
         if cache is None or cache[0] is not data:
             cache = self._data_cache = (data, data.ctrl)
         ctrl = cache[1]
         t = data.time if t is None else t
-        _apply(ctrl, t, self._freq, self._c0, self._coef, self._out, self._act,
-               self.same_sides)
+        ref = self._out if out is None else out
+        _apply(ctrl, t, self._series, self._nh, ref, self._ids_flat, self.same_sides)
         if not self.fast:
-            self._slow_kinematics(float(t), self._out)
-            ctrl[self._act[0]] = self._out[0]
-            ctrl[self._act[1]] = self._out[1]
+            self._slow_kinematics(float(t), ref)
+            ctrl[self._ids[0]] = ref[0]
+            ctrl[self._ids[1]] = ref[1]
 
     def reset(self, data: mujoco.MjData, t: float = 0.0) -> None:
-        """Put the wing joints on the reference at time ``t`` (positions and
-        rates) and set the controls; for initialising a run, not per step."""
+        """Put the wing joints on the reference (positions and rates) and set the controls.
+
+        For initialising a run, not per step.
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            Data of the model this actuation was built for; its ``time`` is set to ``t``.
+        t : float
+            Time [s].
+        """
         out = self.evaluate(t)
         data.qpos[self.qpos_adr] = out[0]
         data.qvel[self.dof_adr] = out[1]

@@ -1,6 +1,6 @@
 """The libmujoco that the ``mujoco`` bindings loaded, reached from compiled code.
 
-mjflap's compiled stepping loop (:mod:`mjflap.sim.simulation`) and the flight
+mjflap's compiled stepping loop (:mod:`mjflap.sim.kernel`) and the flight
 log's pose kinematics (:mod:`mjflap.logs`) call MuJoCo's C functions
 (``mj_step1``, ``mj_step2``, ``mj_kinematics``) directly from numba. This module
 finds the already-loaded library, gives C function addresses, and holds the one
@@ -25,10 +25,27 @@ __all__ = ["CALLBACKS", "call_void_pp", "mujoco_function_address", "mujoco_libra
 
 @intrinsic
 def call_void_pp(typingctx, fn, a, b):  # pragma: no cover - compiled
-    """Call the C function at address ``fn`` as ``void fn(void*, void*)`` with
-    the addresses ``a``, ``b`` (MuJoCo's ``mj_step1(const mjModel*, mjData*)``).
-    An intrinsic instead of a ctypes object so that no address is baked into
-    the compiled code, which keeps ``cache=True`` valid across processes."""
+    """Call the C function at address ``fn`` as ``void fn(void*, void*)`` (compiled code only).
+
+    Used as ``call_void_pp(fn, a, b)`` inside numba functions, e.g. MuJoCo's
+    ``mj_step1(const mjModel*, mjData*)``. An intrinsic instead of a ctypes
+    object so that no address is baked into the compiled code, which keeps the
+    on-disk cache valid across processes.
+
+    Parameters
+    ----------
+    typingctx : numba.core.typing.Context
+        Supplied by numba, not by the caller.
+    fn : int
+        Address of the C function (:func:`mujoco_function_address`).
+    a, b : int
+        Its two pointer arguments (e.g. ``model._address``, ``data._address``).
+
+    Returns
+    -------
+    tuple
+        numba's (signature, codegen) pair; the call itself returns nothing.
+    """
     sig = types.void(types.intp, types.intp, types.intp)
 
     def codegen(context, builder, signature, args):
@@ -42,7 +59,6 @@ def call_void_pp(typingctx, fn, a, b):  # pragma: no cover - compiled
     return sig, codegen
 
 
-
 #: MuJoCo's global callbacks; any installed one selects the bindings' path
 CALLBACKS = ("mjcb_control", "mjcb_passive", "mjcb_act_bias", "mjcb_act_dyn", "mjcb_act_gain",
               "mjcb_contactfilter", "mjcb_sensor", "mjcb_time")
@@ -51,14 +67,19 @@ _LIB: ctypes.CDLL | str | None = None
 
 
 def mujoco_library() -> ctypes.CDLL | str:
-    """The libmujoco that the ``mujoco`` bindings have loaded, as a ctypes
-    library, or why it is unavailable.
+    """The libmujoco that the ``mujoco`` bindings have loaded, as a ctypes library.
 
     The library is looked up among the process's loaded objects (Linux:
     /proc/self/maps; else next to the package) and opened with RTLD_NOLOAD, so
     it is the already-loaded instance (dlopen of a loaded path returns its
     handle; a second copy would have its own globals); the version it reports
-    must equal the bindings'."""
+    must equal the bindings'. Looked up once per process.
+
+    Returns
+    -------
+    ctypes.CDLL or str
+        The library, or why it is unavailable.
+    """
     global _LIB
     if _LIB is not None:
         return _LIB
@@ -93,7 +114,18 @@ def mujoco_library() -> ctypes.CDLL | str:
 
 
 def mujoco_function_address(name: str) -> int | str:
-    """Address of the C function ``name`` in :func:`mujoco_library`, or why not."""
+    """Address of a C function of the loaded libmujoco (:func:`mujoco_library`).
+
+    Parameters
+    ----------
+    name : str
+        The C function, e.g. ``"mj_step"``.
+
+    Returns
+    -------
+    int or str
+        Its address, or why it is unavailable.
+    """
     lib = mujoco_library()
     if isinstance(lib, str):
         return lib
@@ -104,8 +136,14 @@ def mujoco_function_address(name: str) -> int | str:
 
 
 def step_functions() -> np.ndarray | str:
-    """Addresses of ``mj_step1`` and ``mj_step2`` (int64 (2,)) in the loaded
-    libmujoco (:func:`mujoco_library`), or why they are unavailable."""
+    """Addresses of ``mj_step1`` and ``mj_step2`` in the loaded libmujoco.
+
+    Returns
+    -------
+    ndarray of int64, shape (2,), or str
+        The addresses (the ``fns`` of :func:`mjflap.sim.kernel.run_steps`), or
+        why they are unavailable.
+    """
     global _API
     if _API is None:
         fns = [mujoco_function_address(n) for n in ("mj_step1", "mj_step2")]
