@@ -1,6 +1,7 @@
 """Per-step cost of the simulation (issue: MuJoCo simulation layer, item 6).
 
     python scripts/bench_step.py [--json] [--steps 20000] [--repeat 7] [--components]
+                                 [--quick]
 
 Measured side by side in one run, on the same hawkmoth model and state:
 
@@ -25,11 +26,19 @@ Measured side by side in one run, on the same hawkmoth model and state:
 Each figure is the best of ``--repeat`` timed blocks of ``--steps`` steps (the
 minimum is the least disturbed by other processes).
 
+``actuation_apply_us``: one :meth:`mjflap.sim.Actuation.apply` from Python
+(the controls alone, as the per-step path with non-Fourier kinematics and the
+tracking tests call it; ~2 us measured, ``actuation_apply_ok`` says whether it
+is within the old test's loose 20 us bound).
+
 ``--components`` adds ``kernel_ns``: the compiled kernel alone
-(:func:`mjflap.sim._step_kernel`, free body, one fixed state, called in a
+(:func:`mjflap.sim.kernel.step_kernel`, free body, one fixed state, called in a
 compiled loop), in total and split by switching parts off: ``actuation``
 (controls), ``strips`` (the strip loop of both wings), ``rest`` (checks,
 state reads, frame transforms, coefficients, injection, recording).
+
+``--quick`` runs the same measurements at a tiny size (a smoke test: seconds,
+numbers not meaningful). Nothing is written to disk.
 """
 
 from __future__ import annotations
@@ -41,13 +50,13 @@ import time
 import mujoco
 
 from mjflap.jit import njit
+from mjflap.sim.actuation import Actuation
+from mjflap.sim.kernel import I_ACTFAST, I_NSTRIP, step_kernel
 from mjflap.sim.libmujoco import call_void_pp, mujoco_function_address
-from mjflap.sim.simulation import (
-    I_ACTFAST,
-    I_NSTRIP,
-    _step_kernel,
-    load_simulation,
-)
+from mjflap.sim.simulation import load_simulation
+
+#: the bound test_apply_is_fast used to assert (loose, for shared CI machines)
+APPLY_BOUND_US = 20.0
 
 
 @njit()
@@ -60,20 +69,20 @@ def _c_loop(fn, mptr, dptr, n):  # pragma: no cover - compiled
 def _kernel_loop(n, buf, warn, ip, fp, ws, rec):  # pragma: no cover - compiled
     s = 0
     for i in range(n):
-        s += _step_kernel(1e-7 * i, 0, buf, warn, ip, fp, ws, rec)
+        s += step_kernel(1e-7 * i, 0, buf, warn, ip, fp, ws, rec)
     return s
 
 
-def kernel_components(steps: int, repeat: int) -> dict[str, float]:
+def kernel_components(steps: int, repeat: int, rounds: int = 3) -> dict[str, float]:
     """Per-call time of the compiled kernel [ns], total and by part."""
     sim = load_simulation()
     sim.advance(100)
     mujoco.mj_step1(sim.model, sim.data)
-    inj = sim.injector
-    ip = inj._ip
+    buf, warn, ip, fp, ws = sim.injector.kernel_args
+    rec = sim.recorded(0, 1)  # the kernel writes row 0 (k = 0) on every call
 
     def timed(ipv) -> float:
-        args = (inj._buf, inj._warn, ipv, inj._fp, inj._ws, sim._rec)
+        args = (buf, warn, ipv, fp, ws, rec)
         _kernel_loop(10, *args)
         best = float("inf")
         for _ in range(repeat):
@@ -87,8 +96,8 @@ def kernel_components(steps: int, repeat: int) -> dict[str, float]:
     bare = no_act.copy()
     bare[I_NSTRIP] = 0
     res = {k: [] for k in ("total", "no_act", "bare")}
-    for _ in range(3):
-        for k, v in (("total", ip), ("no_act", no_act), ("bare", bare)):
+    for _ in range(rounds):
+        for k, v in (("total", ip.copy()), ("no_act", no_act), ("bare", bare)):
             res[k].append(timed(v))
     t, a, b = (min(res[k]) for k in ("total", "no_act", "bare"))
     out = {"total": t, "actuation": t - a, "strips": a - b, "rest": b,
@@ -119,7 +128,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--components", action="store_true",
                     help="also time the compiled kernel by part (kernel_ns)")
+    ap.add_argument("--quick", action="store_true",
+                    help="tiny size (smoke test, numbers not meaningful); implies --components")
     args = ap.parse_args()
+    rounds = 3
+    if args.quick:
+        args.steps, args.repeat, args.components, rounds = 200, 1, True, 1
 
     sim = load_simulation()
     held = load_simulation(fixed_body=True)
@@ -132,7 +146,7 @@ def main() -> None:
     def restart(s):
         def setup() -> None:  # bounded trajectory buffer, room for the block
             s.reset()
-            s._grow(args.steps + 2)
+            s.reserve(args.steps + 2)
         return setup
 
     def aero_step() -> None:
@@ -168,10 +182,16 @@ def main() -> None:
             best = min(best, (time.perf_counter() - t0) / args.steps)
         return best * 1e6
 
+    act = Actuation(model, sim.kinematics)
+    act_data = mujoco.MjData(model)
+
+    def apply() -> None:
+        act.apply(act_data)
+
     # interleave the measurements so that machine load affects all alike
     res = {k: [] for k in ("bare_us", "aero_us", "aero_step_us", "aero_fixed_us",
-                           "aero_fixed_step_us", "bare_c_us")}
-    for _ in range(3):
+                           "aero_fixed_step_us", "bare_c_us", "actuation_apply_us")}
+    for _ in range(rounds):
         res["bare_us"].append(best_of(bare, args.steps, args.repeat))
         res["aero_us"].append(best_block(chunked(sim, args.steps), restart(sim)))
         res["aero_step_us"].append(best_of(aero_step, args.steps, args.repeat, restart(sim)))
@@ -179,6 +199,7 @@ def main() -> None:
         res["aero_fixed_step_us"].append(best_of(aero_fixed_step, args.steps, args.repeat,
                                                  restart(held)))
         res["bare_c_us"].append(best_block(bare_c_block))
+        res["actuation_apply_us"].append(best_of(apply, args.steps, args.repeat))
     out = {k: min(v) for k, v in res.items()}
     b = out["bare_us"]
     out["overhead_ratio"] = (out["aero_us"] - b) / b
@@ -189,8 +210,10 @@ def main() -> None:
     out["path"] = "overhead_ratio: chunked compiled path (Simulation.run / mjflap fly)"
     out["mujoco_version"] = mujoco.__version__
     out["timestep_s"] = float(model.opt.timestep)
+    out["actuation_apply_ok"] = out["actuation_apply_us"] < APPLY_BOUND_US
+    out["quick"] = bool(args.quick)
     if args.components:
-        out["kernel_ns"] = kernel_components(5 * args.steps, args.repeat)
+        out["kernel_ns"] = kernel_components(5 * args.steps, args.repeat, rounds)
     if args.json:
         print(json.dumps(out, indent=1))
     else:
@@ -202,6 +225,9 @@ def main() -> None:
                              ("held, per-step step()", "aero_fixed_step_us",
                               "overhead_ratio_fixed_step")):
             print(f"full step, {name:22s} {out[key]:7.2f} us  overhead {out[r]:.2f}")
+        print(f"Actuation.apply (Python call)  {out['actuation_apply_us']:7.2f} us  "
+              f"({'within' if out['actuation_apply_ok'] else 'OVER'} the {APPLY_BOUND_US:g} us "
+              "bound)")
         if args.components:
             k = out["kernel_ns"]
             print("kernel alone (free body) " + ", ".join(

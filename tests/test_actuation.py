@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import timeit
 
 import mujoco
 import numpy as np
@@ -146,15 +145,6 @@ def test_bad_arguments():
     model = M.load_model()
     with pytest.raises(InputError, match="kinematics_right"):
         Actuation(model, "table2")
-
-
-def test_apply_is_fast():
-    model = M.load_model()
-    act = Actuation(model, preset("hawkmoth-hover"))
-    data = mujoco.MjData(model)
-    n = 20000
-    per_call = min(timeit.repeat(lambda: act.apply(data), number=n, repeat=3)) / n
-    assert per_call < 20e-6  # loose bound for shared CI machines; ~2 us measured
 
 
 @pytest.mark.parametrize("name,harmonics", [("hawkmoth-hover", 24), ("table2", 14)])
