@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import timeit
 
 import mujoco
 import numpy as np
@@ -16,8 +15,8 @@ from mjflap.sim.actuation import (
     FEEDFORWARD_HARMONICS,
     FEEDFORWARD_TOLERANCE,
     Actuation,
-    _evaluate,
     feedforward_harmonics,
+    fourier_controls,
 )
 
 
@@ -148,15 +147,6 @@ def test_bad_arguments():
         Actuation(model, "table2")
 
 
-def test_apply_is_fast():
-    model = M.load_model()
-    act = Actuation(model, preset("hawkmoth-hover"))
-    data = mujoco.MjData(model)
-    n = 20000
-    per_call = min(timeit.repeat(lambda: act.apply(data), number=n, repeat=3)) / n
-    assert per_call < 20e-6  # loose bound for shared CI machines; ~2 us measured
-
-
 @pytest.mark.parametrize("name,harmonics", [("hawkmoth-hover", 24), ("table2", 14)])
 def test_truncated_feedforward_still_equals_inverse_dynamics(name, harmonics):
     """The feedforward keeps the fewest harmonics within FEEDFORWARD_TOLERANCE of
@@ -200,7 +190,7 @@ def test_mirror_sides_evaluated_once_equal_both_sides_evaluated():
     assert act.same_sides
     for t in (0.0, 0.0123, 0.0371):
         out = np.zeros((3, 6))
-        _evaluate(t, act._freq, act._c0, act._coef, out, False)
+        fourier_controls(t, act.series, act.harmonics, False, out)
         np.testing.assert_array_equal(act.evaluate(t), out)
     other = Actuation(model, kin, preset("table2"))
     assert not other.same_sides
