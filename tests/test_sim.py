@@ -643,7 +643,7 @@ def test_set_state_equals_the_priming_callers_wrote_by_hand(with_qacc):
 def test_windy_flight_log_replays_bit_identically(tmp_path):
     """The flight log reads the wind off ``sim.wind``: a windy flight replays exactly."""
     from mjflap.logs import replay
-    from mjflap.logs.flightlog import FlightLog
+    from mjflap.logs import FlightLog
 
     sim = load_simulation(wind=(0.2, 0.0, -0.1))
     np.testing.assert_array_equal(sim.wind, [0.2, 0.0, -0.1])

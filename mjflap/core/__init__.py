@@ -6,8 +6,10 @@ Modules in data-path order:
 ``kinematics``
     Wing motion: the eq 2.1 wing-to-global rotation ``T_w-g`` from stroke,
     deviation and feathering angles, the eq 2.2 wing-frame angular velocity
-    and acceleration, periodic angle series (eq 4.1 Fourier form, periodic
-    splines) and named presets (hover, Table 2, the §2.3 variant family).
+    and acceleration, and named presets (hover, Table 2, the §2.3 variant
+    family).
+``series``
+    Periodic angle series: the eq 4.1 Fourier form and periodic splines.
 ``wing``
     :class:`Planform`, a wing as chordwise strips, and the eq 2.4 shape
     integrals; the documented hawkmoth wing.
@@ -34,6 +36,7 @@ along the span); SI units, angles in radians.
 from mjflap._lazy import exports
 
 _KINEMATICS = "mjflap.core.kinematics"
+_SERIES = "mjflap.core.series"
 _WING = "mjflap.core.wing"
 _PLANFORMS = "mjflap.core.planforms"
 _REGRESSORS = "mjflap.core.regressors"
@@ -44,8 +47,9 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     # kinematics (eq 2.1-2.2, eq 4.1)
     "WingKinematics": _KINEMATICS,
     "KinematicState": _KINEMATICS,
-    "FourierSeries": _KINEMATICS,
-    "PeriodicSpline": _KINEMATICS,
+    "AngleSeries": _SERIES,
+    "FourierSeries": _SERIES,
+    "PeriodicSpline": _SERIES,
     "HoverParameters": _KINEMATICS,
     "HAWKMOTH_HOVER": _KINEMATICS,
     "PRESETS": _KINEMATICS,
