@@ -11,7 +11,16 @@ class InputError(MjflapError, ValueError):
 
 
 class RankDeficiencyError(MjflapError):
-    """A least-squares fit cannot identify some coefficients (named in the message)."""
+    """A least-squares fit cannot identify some coefficients (named in the message).
+
+    Parameters
+    ----------
+    message : str
+        One line naming the cases, the rank found and the coefficients.
+    unidentifiable : tuple of str
+        Names of the coefficients the data cannot identify (e.g. ``"rc"``,
+        ``"am2"``), kept on the exception as :attr:`unidentifiable`.
+    """
 
     def __init__(self, message: str, unidentifiable: tuple[str, ...]):
         super().__init__(message)
@@ -19,7 +28,16 @@ class RankDeficiencyError(MjflapError):
 
 
 class SimulationError(MjflapError, RuntimeError):
-    """A simulation diverged or was misconfigured; carries what was computed so far."""
+    """A simulation diverged or was misconfigured; carries what was computed so far.
+
+    Parameters
+    ----------
+    message : str
+        One line saying what failed, at which step and time.
+    partial : object, optional
+        What had been computed up to the last good step (for a flight, the
+        :class:`mjflap.sim.Trajectory`), kept on the exception as :attr:`partial`.
+    """
 
     def __init__(self, message: str, partial=None):
         super().__init__(message)
