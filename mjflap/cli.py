@@ -149,21 +149,21 @@ def _trim_model(args: argparse.Namespace):
     """(MuJoCo model or None, BodyGeometry, coefficients) of ``--model``/``--aero``:
     the packaged hawkmoth's morphology without ``--model`` (or when it names the
     packaged file), else masses, inertias, pivots and stroke plane read off the
-    model file (:func:`mjflap.flight.trim.geometry_from_model`)."""
+    model file (:func:`mjflap.sim.model.geometry_from_model`)."""
     from pathlib import Path
 
     from mjflap.core import coefficients
     from mjflap.core.wing import hawkmoth_planform
-    from mjflap.flight import trim
-    from mjflap.sim.model import DEFAULT_MODEL_PATH, air_properties, hawkmoth_morphology, load_model
+    from mjflap.sim.model import DEFAULT_MODEL_PATH, air_properties, geometry_from_model, load_model
+    from mjflap.sim.morphology import body_geometry, hawkmoth_morphology
 
     if not getattr(args, "model", None):
-        return None, trim.body_geometry(hawkmoth_morphology()), _hawkmoth_coefficients(args.aero)
+        return None, body_geometry(hawkmoth_morphology()), _hawkmoth_coefficients(args.aero)
     model = load_model(args.model)  # InputError for a missing or broken file
     if DEFAULT_MODEL_PATH.is_file() and Path(args.model).resolve() == DEFAULT_MODEL_PATH.resolve():
-        geometry = trim.body_geometry(hawkmoth_morphology())
+        geometry = body_geometry(hawkmoth_morphology())
     else:
-        geometry = trim.geometry_from_model(model, hawkmoth_planform(), source=str(args.model))
+        geometry = geometry_from_model(model, hawkmoth_planform(), source=str(args.model))
     density, _ = air_properties(model)
     cs = coefficients.load(args.aero, planform=hawkmoth_planform(), density=density)
     return model, geometry, cs

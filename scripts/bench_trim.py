@@ -12,7 +12,7 @@ from mjflap.constants import AIR_DENSITY
 from mjflap.core import coefficients
 from mjflap.core.wing import hawkmoth_planform
 from mjflap.flight import periodic, stability, trim
-from mjflap.sim.model import hawkmoth_morphology
+from mjflap.sim.morphology import hawkmoth_morphology
 
 
 def main() -> None:

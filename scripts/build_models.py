@@ -1,4 +1,4 @@
-"""Regenerate models/hawkmoth.xml from mjflap.sim.model.hawkmoth_morphology().
+"""Regenerate models/hawkmoth.xml from mjflap.sim.morphology.hawkmoth_morphology().
 
 The top-level ``models/`` folder (Menagerie style) is the source of truth; the
 package ships a byte-equal mirror in ``mjflap/models/`` (written here too,
@@ -9,7 +9,7 @@ checked by tests/test_model.py) so that an installed wheel uses the same file.
     python scripts/build_models.py --bumblebee out/bumblebee.xml   # another insect
 
 The bumblebee shows that any Morphology builds; it is illustrative (see
-mjflap.sim.model.BUMBLEBEE) and not committed.
+mjflap.sim.morphology.BUMBLEBEE) and not committed.
 """
 
 from __future__ import annotations
@@ -20,13 +20,8 @@ from pathlib import Path
 
 import mujoco
 
-from mjflap.sim.model import (
-    PACKAGED_MODELS,
-    build_xml,
-    bumblebee_morphology,
-    check_model,
-    hawkmoth_morphology,
-)
+from mjflap.sim.model import PACKAGED_MODELS, build_xml, check_model
+from mjflap.sim.morphology import bumblebee_morphology, hawkmoth_morphology
 
 REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
 #: files of models/ mirrored byte-equal into the package

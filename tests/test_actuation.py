@@ -19,11 +19,12 @@ from mjflap.sim.actuation import (
     _evaluate,
     feedforward_harmonics,
 )
+from mjflap.sim.morphology import hawkmoth_morphology
 
 
 def track(kin: WingKinematics, *, free: bool, disturb: bool, wingbeats: int = 4):
     """RMS tracking error per joint [deg] over wingbeats 2..wingbeats."""
-    morph = M.hawkmoth_morphology()
+    morph = hawkmoth_morphology()
     model = mujoco.MjModel.from_xml_string(M.build_xml(morph, free=free))
     act = Actuation(model, kin)
     data = mujoco.MjData(model)
@@ -109,7 +110,7 @@ def test_apply_writes_ctrl_layout():
 
 def test_feedforward_equals_inverse_dynamics():
     """On the reference with the body held, ff torque == mj_inverse."""
-    model = mujoco.MjModel.from_xml_string(M.build_xml(M.hawkmoth_morphology(), free=False))
+    model = mujoco.MjModel.from_xml_string(M.build_xml(hawkmoth_morphology(), free=False))
     kin = preset("hawkmoth-hover")
     act = Actuation(model, kin)
     data = mujoco.MjData(model)
@@ -162,7 +163,7 @@ def test_truncated_feedforward_still_equals_inverse_dynamics(name, harmonics):
     """The feedforward keeps the fewest harmonics within FEEDFORWARD_TOLERANCE of
     its samples (fewer than the 32 of the full series: less work per step); judged
     against mj_inverse off the fit samples, densely over a wingbeat."""
-    model = mujoco.MjModel.from_xml_string(M.build_xml(M.hawkmoth_morphology(), free=False))
+    model = mujoco.MjModel.from_xml_string(M.build_xml(hawkmoth_morphology(), free=False))
     kin = preset(name)
     act = Actuation(model, kin)
     assert act.feedforward_harmonics == harmonics < FEEDFORWARD_HARMONICS

@@ -13,13 +13,14 @@ from mjflap.core.kinematics import rotation_wing_to_global
 from mjflap.core.wing import hawkmoth_planform
 from mjflap.errors import InputError
 from mjflap.sim import model as M
+from mjflap.sim import morphology
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
 
 @pytest.fixture(scope="module")
-def morph() -> M.Morphology:
-    return M.hawkmoth_morphology()
+def morph() -> morphology.Morphology:
+    return morphology.hawkmoth_morphology()
 
 
 @pytest.fixture(scope="module")
@@ -87,9 +88,9 @@ def test_wing_frames_are_eq21_and_mirror(model, morph):
         q = rng.uniform(-math.pi, math.pi, 6)
         data.qpos[adr] = q
         mujoco.mj_kinematics(model, data)
-        target = M.M_MAP @ rotation_wing_to_global(morph.stroke_plane_angle, *q[:3])
+        target = morphology.M_MAP @ rotation_wing_to_global(morph.stroke_plane_angle, *q[:3])
         np.testing.assert_allclose(data.xmat[right].reshape(3, 3), target, atol=1e-12, rtol=0)
-        mirror = M.MIRROR @ M.M_MAP @ rotation_wing_to_global(
+        mirror = M.MIRROR @ morphology.M_MAP @ rotation_wing_to_global(
             morph.stroke_plane_angle, *q[3:]) @ M.MIRROR
         np.testing.assert_allclose(data.xmat[left].reshape(3, 3), mirror, atol=1e-12, rtol=0)
         # the wing body origin is the pivot
@@ -122,7 +123,7 @@ def test_mass_is_body_plus_two_wings(model, morph):
 def test_wing_inertia_matches_planform_integrals(morph):
     """Thin-plate inertia about the pivot equals a brute-force area integral."""
     pf = hawkmoth_planform()
-    inertia = M.wing_inertia(pf, morph.wing_mass, thickness=0.0)
+    inertia = morphology.wing_inertia(pf, morph.wing_mass, thickness=0.0)
     # fine sampling of the strips: 200 chordwise x 20 spanwise points per strip
     u = (np.arange(200) + 0.5) / 200
     v = (np.arange(20) + 0.5) / 20 - 0.5
@@ -170,7 +171,7 @@ def test_fixed_body_variant(morph):
 
 
 def test_other_insects_build():
-    bee = M.bumblebee_morphology()
+    bee = morphology.bumblebee_morphology()
     model = mujoco.MjModel.from_xml_string(M.build_xml(bee))
     M.check_model(model)
     assert model.body_subtreemass[1] == pytest.approx(bee.total_mass, rel=1e-6)

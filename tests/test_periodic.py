@@ -182,7 +182,8 @@ def test_cli_stability_floquet(capsys):
 
 
 def test_cli_fly_from_trim_held_model_is_clear_error(tmp_path, capsys):
-    from mjflap.sim.model import build_xml, hawkmoth_morphology
+    from mjflap.sim.model import build_xml
+    from mjflap.sim.morphology import hawkmoth_morphology
 
     held = tmp_path / "held.xml"
     held.write_text(build_xml(hawkmoth_morphology(), free=False))

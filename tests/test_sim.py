@@ -15,6 +15,7 @@ from mjflap.core.kinematics import preset
 from mjflap.core.wing import hawkmoth_planform
 from mjflap.errors import InputError, SimulationError
 from mjflap.sim import model as M
+from mjflap.sim.morphology import M_MAP, hawkmoth_morphology
 from mjflap.sim.simulation import (
     W_VEC,
     Simulation,
@@ -197,7 +198,7 @@ def held_run():
 def test_held_mean_force_equals_standalone_tethered(held_run):
     sim, traj, sel, _, _ = held_run
     _, res = aero.tethered(sim.coeffs, sim.kinematics, samples=2000)
-    expected = M.M_MAP @ res.force.mean(0)
+    expected = M_MAP @ res.force.mean(0)
     got = traj.total_force[sel].mean(0)
     err = np.linalg.norm(got - expected) / np.linalg.norm(expected)
     assert err <= 5e-3, (got, expected, err)
@@ -209,7 +210,7 @@ def test_held_mean_force_default_integrator():
     traj = sim.run(4)
     sel = traj.window(sim.kinematics.period, 4 * sim.kinematics.period)
     _, res = aero.tethered(sim.coeffs, sim.kinematics, samples=2000)
-    expected = M.M_MAP @ res.force.mean(0)
+    expected = M_MAP @ res.force.mean(0)
     got = traj.total_force[sel].mean(0)
     assert np.linalg.norm(got - expected) <= 5e-3 * np.linalg.norm(expected)
 
@@ -278,7 +279,7 @@ def test_free_body_acceleration_matches_mean_force_minus_weight():
 
 
 def test_model_missing_elements_are_listed():
-    spec = M.build_spec(M.hawkmoth_morphology())
+    spec = M.build_spec(hawkmoth_morphology())
     spec.delete(spec.site("pivot_left"))
     spec.delete(spec.actuator("pitch_right_ff"))
     spec.delete(spec.key("hover"))  # its ctrl no longer fits
@@ -332,7 +333,7 @@ def test_coefficient_sets_are_selectable(tmp_path):
         traj = sim.run(1)
         forces[spec] = traj.total_force.mean(0)
         _, res = aero.tethered(sim.coeffs, sim.kinematics)
-        ref = M.M_MAP @ res.force.mean(0)
+        ref = M_MAP @ res.force.mean(0)
         assert np.linalg.norm(forces[spec] - ref) <= 2e-2 * np.linalg.norm(ref)
     assert np.linalg.norm(forces["bem"] - forces["ciqsm-musca"]) > 1e-4
 

@@ -11,8 +11,8 @@ import pytest
 from mjflap.cli import main
 from mjflap.core import coefficients
 from mjflap.core.wing import hawkmoth_planform
-from mjflap.flight import stability, trim
-from mjflap.sim.model import hawkmoth_morphology
+from mjflap.flight import stability
+from mjflap.sim.morphology import body_geometry, hawkmoth_morphology
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def result():
 def test_zero_motion_equals_trim_loads(result):
     """The strip-wise path at V = Omega = 0 reproduces the lumped trim loads."""
     cs = coefficients.load("bem", planform=hawkmoth_planform(), density=1.225)
-    geo = trim.body_geometry(hawkmoth_morphology())
+    geo = body_geometry(hawkmoth_morphology())
     tr = result.trim
     w = stability.body_motion_wrench(cs, geo, tr.config, tr.loads.com, np.zeros(3),
                                      np.zeros(3), samples=tr.samples)

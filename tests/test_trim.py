@@ -14,7 +14,7 @@ from mjflap.core.kinematics import HAWKMOTH_HOVER, hover_kinematics
 from mjflap.core.wing import hawkmoth_planform
 from mjflap.errors import InputError
 from mjflap.flight import trim
-from mjflap.sim.model import hawkmoth_morphology
+from mjflap.sim.morphology import body_geometry, hawkmoth_morphology
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_trim_moment_reference_independent_check(default_trim, bem, morph):
     from mjflap.core.aero import PAPER_MIRROR, evaluate_state
 
     r = default_trim
-    geo = trim.body_geometry(morph)
+    geo = body_geometry(morph)
     st = hover_kinematics(r.config.right).sample(1000)
     res = evaluate_state(bem, st)
     f, t = res.force.mean(0), res.torque.mean(0)
@@ -73,7 +73,7 @@ def test_trim_moment_reference_independent_check(default_trim, bem, morph):
 
 
 def test_body_pitch_rotates_force(bem, morph):
-    geo = trim.body_geometry(morph)
+    geo = body_geometry(morph)
     a = trim.averaged_loads(bem, geo, trim.Configuration.from_values(HAWKMOTH_HOVER, {}), 256)
     b = trim.averaged_loads(bem, geo, trim.Configuration.from_values(
         HAWKMOTH_HOVER, {"body_pitch": 0.2}), 256)
@@ -142,10 +142,10 @@ def test_cli_trim_bad_unknown(capsys):
 def test_geometry_from_packaged_model_matches_morphology(morph):
     """Masses, inertias, pivots and stroke plane read off models/hawkmoth.xml equal
     the morphology they were generated from (to the XML's print rounding)."""
-    from mjflap.sim.model import load_model
+    from mjflap.sim.model import geometry_from_model, load_model
 
-    a = trim.body_geometry(morph)
-    b = trim.geometry_from_model(load_model(), hawkmoth_planform())
+    a = body_geometry(morph)
+    b = geometry_from_model(load_model(), hawkmoth_planform())
     for key in ("pivot_right", "body_mass", "wing_mass", "wing_com", "wing_inertia_com",
                 "body_inertia", "wing_length", "gravity", "stroke_plane_angle"):
         x, y = np.asarray(getattr(a, key), float), np.asarray(getattr(b, key), float)

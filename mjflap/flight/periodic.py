@@ -76,12 +76,13 @@ import numpy as np
 from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import HoverParameters, hover_kinematics, rot_x, rot_y, rot_z
 from mjflap.errors import InputError, SimulationError
-from mjflap.sim.model import M_MAP, ROOT_JOINT, load_model
+from mjflap.sim.model import ROOT_JOINT, load_model
+from mjflap.sim.morphology import M_MAP
 from mjflap.sim.simulation import Simulation
 
 if TYPE_CHECKING:
     from mjflap.flight.trim import TrimResult
-    from mjflap.sim.model import Morphology
+    from mjflap.sim.morphology import Morphology
 
 __all__ = ["LATERAL", "LONGITUDINAL", "STATES", "TOLERANCES", "Flight", "FloquetResult",
            "OrbitStart", "PeriodicTrim", "floquet", "fly", "parse_perturbation",

@@ -62,27 +62,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mjflap.constants import GRAVITY
 from mjflap.core.aero import PAPER_MIRROR, evaluate
 from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import HoverParameters
 from mjflap.errors import InputError
 from mjflap.flight.trim import (
-    GRAVITY,
-    BodyGeometry,
     Configuration,
     TrimResult,
     averaged_loads,
-    body_geometry,
     cached_hover_kinematics,
     trim,
 )
-
-if TYPE_CHECKING:
-    from mjflap.sim.model import Morphology
+from mjflap.sim.morphology import BodyGeometry, Morphology, body_geometry, hawkmoth_morphology
 
 MOTION_NAMES = ("v", "u", "w", "q", "p", "r")  # columns: V_X, V_Y, V_Z, Om_X, Om_Y, Om_Z
 LOAD_NAMES = ("Y", "X", "Z", "M", "L", "N")  # rows: F_X, F_Y, F_Z, M_X, M_Y, M_Z
@@ -377,8 +372,6 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
     symmetric (the longitudinal/lateral split needs a symmetric trim).
     """
     if morph is None and (trim_result is None or trim_result.geometry is None):
-        from mjflap.sim.model import hawkmoth_morphology
-
         morph = hawkmoth_morphology()
     tr = trim_result or trim(coeffs, morph)
     if not tr.converged:

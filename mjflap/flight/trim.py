@@ -9,7 +9,7 @@ Frames and conventions (all SI, angles in radians):
 
 * body frame B: the paper's global frame of the right wing (Nakata et al.
   2015, fig 1) attached to the thorax at its reference hover attitude
-  (:class:`~mjflap.sim.model.Morphology`: thorax level, long axis ``body_angle``
+  (:class:`~mjflap.sim.morphology.Morphology`: thorax level, long axis ``body_angle``
   nose-up): X lateral to the right, Y forward, Z up. The stroke-plane angle
   ``HoverParameters.stroke_plane_angle`` is the eq 2.1 theta_sp in B
   (relative to the body); the pivots are the morphology pivots mapped into B
@@ -27,7 +27,7 @@ Frames and conventions (all SI, angles in radians):
   image of a right wing following its own parameters) and rotates them.
 * Moments are taken about the wingbeat-mean centre of mass of the whole insect
   ``c = (sum_w m_w (p_w + <R_w r_cg>)) / M`` (body centre of mass at the origin
-  of B; wing centre of mass r_cg from :func:`mjflap.sim.model.wing_inertia`):
+  of B; wing centre of mass r_cg from :func:`mjflap.sim.morphology.wing_inertia`):
   ``M_c = sum_w (<T_w> + (p_w - c) x <F_w>)`` with T_w the eq 2.13 torque about
   the pivot. About c the weight has no moment, and the mean wing inertial
   wrench vanishes over a periodic wingbeat, so M_c = 0 is the averaged
@@ -48,6 +48,11 @@ balanced moment component within ``1e-9 N m`` (of the sampled wingbeat mean;
 ``samples`` per wingbeat, default 1000). Solved with bounded
 ``scipy.optimize.least_squares`` (trf), residuals scaled by W and W R (R: wing
 length), with a bounded number of evaluations.
+
+MuJoCo-free (an import-linter contract): the insect enters as a
+:class:`~mjflap.sim.morphology.BodyGeometry`, from a morphology
+(:func:`mjflap.sim.morphology.body_geometry`, the default) or read off a
+compiled model by the caller (:func:`mjflap.sim.model.geometry_from_model`).
 """
 
 from __future__ import annotations
@@ -57,7 +62,6 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -74,9 +78,19 @@ from mjflap.core.kinematics import (
     rot_y,
 )
 from mjflap.errors import InputError
+from mjflap.sim.morphology import (
+    BodyGeometry,
+    Morphology,
+    body_geometry,
+    hawkmoth_morphology,
+    parallel_axis,
+)
 
-if TYPE_CHECKING:
-    from mjflap.sim.model import Morphology
+__all__ = ["BALANCES", "BODY_PITCH", "BODY_ROLL", "BOUNDS", "COMPONENT_NAMES",
+           "DEFAULT_UNKNOWNS", "DIFF_BOUNDS", "DIFF_SUFFIX", "FORCE_TOLERANCE_REL",
+           "MOMENT_TOLERANCE", "PARAMETER_FIELDS", "UNITS", "AveragedLoads", "Configuration",
+           "TrimResult", "averaged_loads", "bounds_of", "cached_hover_kinematics",
+           "check_names", "trim", "unit_of", "valid_unknowns", "weight"]
 
 #: convergence tolerances: force components relative to the weight, moments [N m]
 FORCE_TOLERANCE_REL = 1e-6
@@ -122,18 +136,53 @@ UNITS = {"frequency": "Hz", "rotation_sharpness": "1", "rotation_phase": "cycle"
 
 
 def valid_unknowns() -> tuple[str, ...]:
-    """Every name accepted as an unknown (or in ``values``)."""
+    """Every name accepted as a trim unknown (or in ``values``).
+
+    Returns
+    -------
+    tuple of str
+        The :class:`~mjflap.core.kinematics.HoverParameters` fields, their
+        ``<field>_diff`` left-minus-right differences, ``body_pitch`` and
+        ``body_roll``.
+    """
     diffs = tuple(f"{k}{DIFF_SUFFIX}" for k in DIFF_BOUNDS)
     return (*PARAMETER_FIELDS, *diffs, BODY_PITCH, BODY_ROLL)
 
 
 def unit_of(name: str) -> str:
-    """Unit of a trim variable (``rad`` unless listed in :data:`UNITS`)."""
+    """Unit of a trim variable.
+
+    Parameters
+    ----------
+    name : str
+        A name of :func:`valid_unknowns`.
+
+    Returns
+    -------
+    str
+        ``rad`` unless listed in :data:`UNITS` (``Hz``, ``1``, ``cycle``).
+    """
     return UNITS.get(name.removesuffix(DIFF_SUFFIX), "rad")
 
 
 def bounds_of(name: str) -> tuple[float, float]:
-    """Search bounds of one unknown (raises InputError for an unknown name)."""
+    """Search bounds of one unknown (:data:`BOUNDS`, :data:`DIFF_BOUNDS`).
+
+    Parameters
+    ----------
+    name : str
+        A name of :func:`valid_unknowns`.
+
+    Returns
+    -------
+    tuple of float
+        (lower, upper) in the unit of :func:`unit_of`.
+
+    Raises
+    ------
+    InputError
+        For a name that is not a trim variable.
+    """
     check_names([name])
     if name.endswith(DIFF_SUFFIX):
         return DIFF_BOUNDS[name.removesuffix(DIFF_SUFFIX)]
@@ -141,7 +190,20 @@ def bounds_of(name: str) -> tuple[float, float]:
 
 
 def check_names(names: Sequence[str], what: str = "unknown") -> None:
-    """Raise :class:`InputError` naming any invalid variable and listing valid ones."""
+    """Check trim variable names.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Names to check against :func:`valid_unknowns`.
+    what : str, default "unknown"
+        What they are, for the message (``unknown`` or ``value``).
+
+    Raises
+    ------
+    InputError
+        Naming any invalid or repeated name and listing the valid ones.
+    """
     valid = valid_unknowns()
     bad = [n for n in names if n not in valid]
     if bad:
@@ -159,7 +221,19 @@ def check_names(names: Sequence[str], what: str = "unknown") -> None:
 
 @dataclass(frozen=True, kw_only=True)
 class Configuration:
-    """Right- and left-wing parameters and body attitude [rad] (see module doc)."""
+    """Right- and left-wing parameters and the body attitude (module doc).
+
+    Parameters
+    ----------
+    right : HoverParameters
+        Right-wing kinematics (Table 1 form, SI, radians; eq 2.1 angles).
+    left : HoverParameters
+        Left-wing kinematics (applied to the mirror image of a right wing).
+    body_pitch : float, default 0.0
+        Nose-up rotation about X relative to the reference hover attitude [rad].
+    body_roll : float, default 0.0
+        Rotation about Y, right wing down [rad].
+    """
 
     right: HoverParameters
     left: HoverParameters
@@ -168,7 +242,21 @@ class Configuration:
 
     @classmethod
     def from_values(cls, base: HoverParameters, values: Mapping[str, float]) -> Configuration:
-        """Apply named values (see :func:`valid_unknowns`) to ``base``."""
+        """Apply named values to ``base``.
+
+        Parameters
+        ----------
+        base : HoverParameters
+            Parameters of both wings before the values apply.
+        values : Mapping[str, float]
+            Names of :func:`valid_unknowns` -> values [SI, rad]; ``<field>_diff``
+            splits as left = value + diff/2, right = value - diff/2.
+
+        Returns
+        -------
+        Configuration
+            Both wings and the attitude.
+        """
         check_names(list(values), "value")
         sym = {k: float(v) for k, v in values.items() if k in PARAMETER_FIELDS}
         common = replace(base, **sym)
@@ -189,197 +277,31 @@ class Configuration:
 
 
 # --------------------------------------------------------------------------
-# Geometry of the insect in the body frame B
-# --------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class BodyGeometry:
-    """Mass and pivot geometry in the body frame B (paper axes, see module doc).
-
-    pivot_right: right pivot relative to the body centre of mass [m] (3,);
-    the left pivot is ``PAPER_MIRROR @ pivot_right``. body_mass, wing_mass
-    (one wing), total_mass [kg]; wing_com: wing centre of mass in the wing
-    frame [m] (3,); wing_inertia_com: wing inertia about its centre of mass in
-    the wing frame [kg m^2] (3, 3); body_inertia: body inertia about its centre
-    of mass in B [kg m^2] (3, 3); wing_length [m].
-    """
-
-    pivot_right: np.ndarray
-    body_mass: float
-    wing_mass: float
-    wing_com: np.ndarray
-    wing_inertia_com: np.ndarray
-    body_inertia: np.ndarray
-    wing_length: float
-    #: gravitational acceleration [m/s^2] (the model's ``|opt.gravity|``)
-    gravity: float = GRAVITY
-    #: the model's stroke-plane angle theta_sp [rad] (None: keep the base
-    #: parameters'); the trim uses it unless ``stroke_plane_angle`` is an
-    #: unknown or a given value
-    stroke_plane_angle: float | None = None
-    #: where the numbers come from (a morphology name or a model file)
-    source: str = ""
-
-    @property
-    def total_mass(self) -> float:
-        return self.body_mass + 2.0 * self.wing_mass
-
-    @property
-    def pivot_left(self) -> np.ndarray:
-        return PAPER_MIRROR @ self.pivot_right
-
-
-def body_geometry(morph: Morphology) -> BodyGeometry:
-    """Pivot, masses and inertias of ``morph`` expressed in the body frame B."""
-    from mjflap.sim.model import M_MAP, body_inertia, wing_inertia
-
-    axis_rot = rot_y(-morph.body_angle)  # body-axis frame -> level thorax (MuJoCo axes)
-    to_b = M_MAP.T  # MuJoCo thorax axes -> paper axes
-    pivot = to_b @ axis_rot @ np.asarray(morph.pivot, float)
-    wi = wing_inertia(morph.planform, morph.wing_mass, morph.wing_thickness)
-    principal = np.diag(body_inertia(morph))  # long axis, lateral, dorsal
-    rot = to_b @ axis_rot
-    return BodyGeometry(pivot_right=pivot, body_mass=morph.body_mass,
-                        wing_mass=morph.wing_mass, wing_com=wi.com,
-                        wing_inertia_com=wi.inertia_com,
-                        body_inertia=rot @ principal @ rot.T,
-                        wing_length=float(morph.planform.r[-1] + 0.5 * morph.planform.dr[-1]),
-                        stroke_plane_angle=float(morph.stroke_plane_angle),
-                        source=f"morphology {morph.name!r}")
-
-
-#: tolerance of the model checks of :func:`geometry_from_model` (rotations,
-#: left/right symmetry relative to the pivot distance and the wing mass)
-MODEL_TOLERANCE = 1e-4
-
-
-def geometry_from_model(model, planform=None, *, source: str = "") -> BodyGeometry:
-    """:class:`BodyGeometry` read off a MuJoCo insect model (body masses and
-    inertias, pivot sites, stroke-plane frames), at ``qpos0``.
-
-    Body: every body of the thorax subtree except the two wings, lumped at its
-    combined centre of mass (origin of B); B = the thorax frame in paper axes
-    (``M_MAP^T``; the thorax frame is level at the hover attitude, see
-    :mod:`mjflap.sim.model`). Wing: mass, centre of mass and inertia of
-    ``wing_right`` in its body frame (the eq 2.1 wing frame). Pivot: site
-    ``pivot_right``. Stroke plane: ``stroke_plane_right`` relative to the thorax
-    must be ``M_MAP R_X(theta_sp)`` and ``wing_right`` relative to it the eq 2.1
-    permutation; the left side must mirror the right (mass, pivot). Gravity:
-    ``opt.gravity`` must point along -z. ``planform``: the wing's strips, for
-    the wing length (default the hawkmoth's). Raises :class:`InputError`
-    naming what does not fit (a model without a free joint is fine here).
-    """
-    import mujoco
-
-    from mjflap.sim.model import (
-        M_MAP,
-        MIRROR,
-        P_WING,
-        PIVOT_SITES,
-        STROKE_PLANE_BODIES,
-        THORAX,
-        WING_BODIES,
-        check_model,
-    )
-
-    what = f"trim: model {source}" if source else "trim: model"
-    check_model(model)
-    if planform is None:
-        from mjflap.core.wing import hawkmoth_planform
-
-        planform = hawkmoth_planform()
-    g = np.asarray(model.opt.gravity, float)
-    if not (g[2] < 0 and np.all(np.abs(g[:2]) <= MODEL_TOLERANCE * abs(g[2]))):
-        raise InputError(f"{what}: option gravity {g.tolist()} must point along -z (the trim "
-                         "balances the weight against the world z axis)")
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    obj = mujoco.mjtObj
-    bid = {n: mujoco.mj_name2id(model, obj.mjOBJ_BODY, n) for n in
-           (THORAX, *WING_BODIES.values(), *STROKE_PLANE_BODIES.values())}
-    thorax = bid[THORAX]
-    r_t = data.xmat[thorax].reshape(3, 3)
-
-    def in_thorax(v: np.ndarray) -> np.ndarray:
-        return r_t.T @ (np.asarray(v, float) - data.xpos[thorax])
-
-    def inertia_world(b: int) -> np.ndarray:
-        r = data.ximat[b].reshape(3, 3)
-        return r @ np.diag(model.body_inertia[b]) @ r.T
-
-    wings = {bid[WING_BODIES[s]] for s in WING_BODIES}
-    body = [b for b in range(model.nbody) if b not in wings and _in_subtree(model, b, thorax)
-            and not any(_in_subtree(model, b, w) for w in wings)]
-    masses = np.array([model.body_mass[b] for b in body])
-    m_body = float(masses.sum())
-    if not m_body > 0:
-        raise InputError(f"{what}: the thorax subtree has no mass outside the wings")
-    com_w = sum(model.body_mass[b] * data.xipos[b] for b in body) / m_body
-    i_w = sum(inertia_world(b) + _parallel(float(model.body_mass[b]), data.xipos[b] - com_w)
-              for b in body)
-    to_b = M_MAP.T @ r_t.T  # world -> B
-    com_t = in_thorax(com_w)
-    site = {s: mujoco.mj_name2id(model, obj.mjOBJ_SITE, n) for s, n in PIVOT_SITES.items()}
-    pivot = {s: M_MAP.T @ (in_thorax(data.site_xpos[site[s]]) - com_t) for s in site}
-    wr, wl = bid[WING_BODIES["right"]], bid[WING_BODIES["left"]]
-    m_w = float(model.body_mass[wr])
-    scale = float(np.linalg.norm(pivot["right"])) or 1.0
-    if abs(model.body_mass[wl] - m_w) > MODEL_TOLERANCE * max(m_w, 1e-300) or np.max(np.abs(
-            pivot["left"] - PAPER_MIRROR @ pivot["right"])) > MODEL_TOLERANCE * scale:
-        raise InputError(f"{what}: the left wing does not mirror the right one (mass "
-                         f"{model.body_mass[wl]!r} vs {m_w!r} kg; pivots in paper axes "
-                         f"{pivot['left'].tolist()} vs {pivot['right'].tolist()} m); the "
-                         "averaged trim assumes a left/right symmetric insect")
-    plane = r_t.T @ data.xmat[bid[STROKE_PLANE_BODIES["right"]]].reshape(3, 3)
-    rx = M_MAP.T @ plane
-    theta_sp = math.atan2(rx[2, 1], rx[1, 1])
-    if np.max(np.abs(rx - rot_x(theta_sp))) > MODEL_TOLERANCE:
-        raise InputError(f"{what}: body {STROKE_PLANE_BODIES['right']!r} is not turned "
-                         "about the lateral axis only (expected M_MAP R_X(theta_sp) relative "
-                         "to the thorax, mjflap.sim.model)")
-    rest = plane.T @ r_t.T @ data.xmat[wr].reshape(3, 3)
-    if np.max(np.abs(rest - P_WING)) > MODEL_TOLERANCE:
-        raise InputError(f"{what}: body {WING_BODIES['right']!r} at zero joint angles is not "
-                         "the eq 2.1 wing frame of its stroke plane (rest rotation P)")
-    left_plane = r_t.T @ data.xmat[bid[STROKE_PLANE_BODIES["left"]]].reshape(3, 3)
-    if np.max(np.abs(left_plane - MIRROR @ plane @ MIRROR)) > MODEL_TOLERANCE:
-        raise InputError(f"{what}: the left stroke plane does not mirror the right one")
-    r_wing = data.ximat[wr].reshape(3, 3)  # inertial frame of the wing, world
-    wing_frame = data.xmat[wr].reshape(3, 3)
-    i_wing = wing_frame.T @ r_wing @ np.diag(model.body_inertia[wr]) @ r_wing.T @ wing_frame
-    return BodyGeometry(pivot_right=pivot["right"], body_mass=m_body, wing_mass=m_w,
-                        wing_com=np.array(model.body_ipos[wr], float),
-                        wing_inertia_com=0.5 * (i_wing + i_wing.T),
-                        body_inertia=to_b @ i_w @ to_b.T,
-                        wing_length=float(planform.r[-1] + 0.5 * planform.dr[-1]),
-                        gravity=float(-g[2]), stroke_plane_angle=theta_sp,
-                        source=source or "MuJoCo model")
-
-
-def _in_subtree(model, body: int, root: int) -> bool:
-    """True if ``body`` is ``root`` or one of its descendants."""
-    while body > 0:
-        if body == root:
-            return True
-        body = int(model.body_parentid[body])
-    return body == root
-
-
-# --------------------------------------------------------------------------
 # Averaged wrench
 # --------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
 class AveragedLoads:
-    """Wingbeat-mean loads of both wings.
+    """Wingbeat-mean aerodynamic loads of both wings (eqs 2.3, 2.13, 2.14 averaged).
 
-    force_body, moment_body: in B [N, N m], moment about ``com``; force_world,
-    moment_world: the same in the world frame; com: wingbeat-mean centre of
-    mass of the whole insect in B [m]; power: mean aerodynamic power [W];
-    inertia_com: wingbeat-mean inertia of the whole insect about ``com`` in B
-    (wings lumped in) [kg m^2].
+    Parameters
+    ----------
+    force_body : ndarray, shape (3,)
+        Mean force, body frame B [N].
+    moment_body : ndarray, shape (3,)
+        Mean moment about ``com``, B [N m].
+    force_world : ndarray, shape (3,)
+        Mean force, world frame [N].
+    moment_world : ndarray, shape (3,)
+        Mean moment about ``com``, world frame [N m].
+    com : ndarray, shape (3,)
+        Wingbeat-mean centre of mass of the whole insect, B [m].
+    power : float
+        Mean aerodynamic power of both wings (eq 2.14) [W].
+    inertia_com : ndarray, shape (3, 3)
+        Wingbeat-mean inertia of the whole insect (wings lumped in) about
+        ``com``, B [kg m^2].
     """
 
     force_body: np.ndarray
@@ -398,7 +320,28 @@ class AveragedLoads:
 
 def averaged_loads(coeffs: CoefficientSet, geometry: BodyGeometry, config: Configuration,
                    samples: int = 1000) -> AveragedLoads:
-    """Mean loads of the tethered insect in still air (see module doc for frames)."""
+    """Mean loads of the tethered insect in still air (frames: module doc).
+
+    The right wing's loads come from :func:`mjflap.core.aero.evaluate_state`
+    (eq 2.3 force, eq 2.13 torque about the pivot, eq 2.14 power); the left
+    wing is the mirror image of a right wing following its own parameters.
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients for the wing.
+    geometry : BodyGeometry
+        Pivots, masses and inertias in B.
+    config : Configuration
+        Both wings' parameters and the attitude.
+    samples : int, default 1000
+        Samples per wingbeat.
+
+    Returns
+    -------
+    AveragedLoads
+        Means over one wingbeat, body and world frames.
+    """
     kin_r = cached_hover_kinematics(config.right)
     state_r = kin_r.sample(samples)
     res_r = evaluate_state(coeffs, state_r)
@@ -428,29 +371,35 @@ def averaged_loads(coeffs: CoefficientSet, geometry: BodyGeometry, config: Confi
 
 @functools.lru_cache(maxsize=64)
 def cached_hover_kinematics(p: HoverParameters) -> WingKinematics:
-    """:func:`~mjflap.core.kinematics.hover_kinematics` memoised on the (frozen,
-    hashable) parameters: the single source of the hover waveform."""
+    """:func:`~mjflap.core.kinematics.hover_kinematics`, memoised.
+
+    Keyed on the (frozen, hashable) parameters: the single source of the hover
+    waveform of the trim and the stability derivatives.
+
+    Parameters
+    ----------
+    p : HoverParameters
+        Table 1 form parameters (SI, radians).
+
+    Returns
+    -------
+    WingKinematics
+        The eq 2.1 kinematics (shared, do not modify).
+    """
     return hover_kinematics(p)
-
-
-def _parallel(mass: float, d: np.ndarray) -> np.ndarray:
-    """Parallel-axis term m (|d|^2 I - d d^T), d (..., 3) -> (..., 3, 3)."""
-    d = np.asarray(d)
-    dd = np.einsum("...i,...i->...", d, d)
-    return mass * (dd[..., None, None] * np.eye(3) - d[..., :, None] * d[..., None, :])
 
 
 def _lumped_inertia(geometry: BodyGeometry, rot_r: np.ndarray, rot_l: np.ndarray,
                     com: np.ndarray) -> np.ndarray:
     """Wingbeat-mean inertia of body plus wings about ``com`` in B [kg m^2]."""
     mirror = PAPER_MIRROR
-    total = geometry.body_inertia + _parallel(geometry.body_mass, -com)
+    total = geometry.body_inertia + parallel_axis(geometry.body_mass, -com)
     for rot, pivot, s in ((rot_r, geometry.pivot_right, np.eye(3)),
                           (rot_l, geometry.pivot_left, mirror)):
         r = s @ rot  # (N, 3, 3) wing -> B (left: mirror image)
         i_wing = r @ geometry.wing_inertia_com @ np.swapaxes(r, -1, -2)
         d = pivot + r @ geometry.wing_com - com
-        total = total + (i_wing + _parallel(geometry.wing_mass, d)).mean(0)
+        total = total + (i_wing + parallel_axis(geometry.wing_mass, d)).mean(0)
     return 0.5 * (total + total.T)
 
 
@@ -463,13 +412,40 @@ def _lumped_inertia(geometry: BodyGeometry, rot_r: np.ndarray, rot_l: np.ndarray
 class TrimResult:
     """Outcome of :func:`trim`.
 
-    converged: every balanced component within tolerance; reason: why not
-    (empty when converged); unknowns: solved values (SI, radians); values: all
-    variables that were set (unknowns and fixed); residual_N: largest balanced
-    force-component residual [N]; residual_Nm: largest balanced moment residual
-    [N m]; loads: the :class:`AveragedLoads` at the solution; weight_N [N];
-    balance: ``longitudinal`` | ``full``; config: both wings' parameters and the
-    attitude; nfev: function evaluations; elapsed_s: wall time [s].
+    Parameters
+    ----------
+    converged : bool
+        Every balanced component within tolerance.
+    reason : str
+        Why not (empty when converged).
+    unknowns : dict of str to float
+        Solved values (SI, radians).
+    values : dict of str to float
+        All variables that were set (unknowns and fixed).
+    residual_N : float
+        Largest balanced force-component residual [N].
+    residual_Nm : float
+        Largest balanced moment-component residual [N m].
+    loads : AveragedLoads
+        The mean loads at the solution.
+    weight_N : float
+        Weight balanced [N].
+    balance : {"longitudinal", "full"}
+        Which components were balanced (:data:`BALANCES`).
+    config : Configuration
+        Both wings' parameters and the attitude at the solution.
+    nfev : int
+        Function evaluations.
+    elapsed_s : float
+        Wall time [s].
+    samples : int
+        Samples per wingbeat.
+    coefficients : str, default ""
+        Name of the coefficient set.
+    bounds : dict of str to (float, float), optional
+        Search bounds of each unknown.
+    geometry : BodyGeometry, optional
+        The geometry trimmed (None: unknown).
     """
 
     converged: bool
@@ -497,7 +473,15 @@ class TrimResult:
         return {COMPONENT_NAMES[i]: float(r[i]) for i in BALANCES[self.balance]}
 
     def to_dict(self) -> dict:
-        """JSON-ready summary (the ``mjflap trim --json`` output)."""
+        """JSON-ready summary (the ``mjflap trim --json`` output).
+
+        Returns
+        -------
+        dict
+            Status, unknowns with units and bounds, fixed values, residuals and
+            tolerances, mean loads (world frame, SI), power, centre of mass,
+            frames note, samples, nfev and wall time.
+        """
         ld = self.loads
         return {
             "converged": self.converged,
@@ -532,7 +516,20 @@ class TrimResult:
 
 
 def weight(morph: Morphology, mass_scale: float = 1.0) -> float:
-    """W = mass_scale * total mass * g [N]."""
+    """Weight of a morphology.
+
+    Parameters
+    ----------
+    morph : Morphology
+        The insect (its total mass, body plus two wings).
+    mass_scale : float, default 1.0
+        Multiplies the mass.
+
+    Returns
+    -------
+    float
+        ``W = mass_scale * total mass * g`` [N], g = :data:`mjflap.constants.GRAVITY`.
+    """
     return mass_scale * morph.total_mass * GRAVITY
 
 
@@ -541,35 +538,58 @@ def trim(coeffs: CoefficientSet, morph: Morphology | None = None, *,
          base: HoverParameters = HAWKMOTH_HOVER, values: Mapping[str, float] | None = None,
          mass_scale: float = 1.0, samples: int = 1000, max_nfev: int | None = None,
          geometry: BodyGeometry | None = None) -> TrimResult:
-    """Averaged hover trim (see module doc).
+    """Wingbeat-averaged hover trim: mean force balances the weight, mean moment vanishes.
 
-    coeffs: aerodynamic coefficients for the morphology's wing; morph: the
-    insect (default :func:`~mjflap.sim.model.hawkmoth_morphology`); unknowns: names
-    from :func:`valid_unknowns`; balance: ``longitudinal`` or ``full``; base:
-    starting parameters; values: fixed (or starting) values of any variable
-    [SI]; mass_scale: multiplies the weight; samples per wingbeat; max_nfev:
-    evaluation budget (default 100 per unknown); geometry: mass and pivot
-    geometry to use instead of ``morph`` (e.g. :func:`geometry_from_model`).
-    The geometry's stroke-plane angle replaces the base one unless
-    ``stroke_plane_angle`` is an unknown or a given value.
+    Bounded least squares (trf) on the balanced components of the world-frame
+    mean wrench about the wingbeat-mean centre of mass (module doc), scaled by
+    W and W R; converged when every force component is within
+    :data:`FORCE_TOLERANCE_REL` W and every moment component within
+    :data:`MOMENT_TOLERANCE`.
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients for the morphology's wing.
+    morph : Morphology, optional
+        The insect (default :func:`~mjflap.sim.morphology.hawkmoth_morphology`
+        unless ``geometry`` is given).
+    unknowns : sequence of str, default DEFAULT_UNKNOWNS
+        Names of :func:`valid_unknowns` to solve for.
+    balance : {"longitudinal", "full"}, default "longitudinal"
+        Longitudinal (F_Y, F_Z, M_X) or all six components.
+    base : HoverParameters, default HAWKMOTH_HOVER
+        Starting parameters (Table 1).
+    values : Mapping[str, float], optional
+        Fixed (or starting) values of any variable [SI, rad].
+    mass_scale : float, default 1.0
+        Multiplies the weight.
+    samples : int, default 1000
+        Samples per wingbeat (>= 16).
+    max_nfev : int, optional
+        Evaluation budget (default 100 per unknown).
+    geometry : BodyGeometry, optional
+        Mass and pivot geometry to use instead of ``morph`` (e.g.
+        :func:`mjflap.sim.model.geometry_from_model`). Its stroke-plane angle
+        replaces the base one unless ``stroke_plane_angle`` is an unknown or a
+        given value.
+
+    Returns
+    -------
+    TrimResult
+        The solution; never raises for non-convergence (``converged``,
+        ``reason`` say why).
+
+    Raises
+    ------
+    InputError
+        For invalid names, balance, mass scale or samples.
     """
     t0 = time.perf_counter()
     if morph is None and geometry is None:
-        from mjflap.sim.model import hawkmoth_morphology
-
         morph = hawkmoth_morphology()
     unknowns = tuple(unknowns)
-    if not unknowns:
-        raise InputError(f"trim: need at least one unknown; valid: {', '.join(valid_unknowns())}")
-    check_names(unknowns)
-    if balance not in BALANCES:
-        raise InputError(f"trim: balance must be one of {', '.join(BALANCES)}, got {balance!r}")
-    if not (math.isfinite(mass_scale) and mass_scale > 0):
-        raise InputError(f"trim: mass_scale must be > 0, got {mass_scale!r}")
-    if samples < 16:
-        raise InputError(f"trim: samples must be >= 16, got {samples!r}")
     values = dict(values or {})
-    check_names(list(values), "value")
+    _check_inputs(unknowns, balance, mass_scale, samples, values)
     if geometry is None:
         geometry = body_geometry(morph)
     if (geometry.stroke_plane_angle is not None and "stroke_plane_angle" not in unknowns
@@ -600,10 +620,7 @@ def trim(coeffs: CoefficientSet, morph: Morphology | None = None, *,
     x = sol.x
     ld = loads_of(x)
     err = ld.wrench_world - target
-    f_idx = [i for i in comps if i < 3]
-    m_idx = [i for i in comps if i >= 3]
-    res_n = float(np.max(np.abs(err[f_idx]))) if f_idx else 0.0
-    res_nm = float(np.max(np.abs(err[m_idx]))) if m_idx else 0.0
+    res_n, res_nm = _largest_residuals(err, comps)
     converged = res_n <= FORCE_TOLERANCE_REL * w and res_nm <= MOMENT_TOLERANCE
     reason = "" if converged else _reason(err, comps, unknowns, x, lo, hi, w, ld, sol, budget)
     solved = {n: float(v) for n, v in zip(unknowns, x, strict=True)}
@@ -614,6 +631,30 @@ def trim(coeffs: CoefficientSet, morph: Morphology | None = None, *,
                       coefficients=coeffs.name, geometry=geometry,
                       bounds={n: (float(a), float(b)) for n, a, b in zip(unknowns, lo, hi,
                                                                          strict=True)})
+
+
+def _check_inputs(unknowns: tuple[str, ...], balance: str, mass_scale: float, samples: int,
+                  values: Mapping[str, float]) -> None:
+    """InputError for the first invalid argument of :func:`trim`."""
+    if not unknowns:
+        raise InputError(f"trim: need at least one unknown; valid: {', '.join(valid_unknowns())}")
+    check_names(unknowns)
+    if balance not in BALANCES:
+        raise InputError(f"trim: balance must be one of {', '.join(BALANCES)}, got {balance!r}")
+    if not (math.isfinite(mass_scale) and mass_scale > 0):
+        raise InputError(f"trim: mass_scale must be > 0, got {mass_scale!r}")
+    if samples < 16:
+        raise InputError(f"trim: samples must be >= 16, got {samples!r}")
+    check_names(list(values), "value")
+
+
+def _largest_residuals(err: np.ndarray, comps: list[int]) -> tuple[float, float]:
+    """Largest |balanced force residual| [N] and |balanced moment residual| [N m]."""
+    f_idx = [i for i in comps if i < 3]
+    m_idx = [i for i in comps if i >= 3]
+    res_n = float(np.max(np.abs(err[f_idx]))) if f_idx else 0.0
+    res_nm = float(np.max(np.abs(err[m_idx]))) if m_idx else 0.0
+    return res_n, res_nm
 
 
 def _start(unknowns: tuple[str, ...], base: HoverParameters, values: Mapping[str, float],

@@ -1,8 +1,13 @@
-"""MuJoCo model of a flapping insect, generated from a :class:`Morphology`.
+"""MuJoCo model of a flapping insect, generated from a :class:`~mjflap.sim.morphology.Morphology`.
 
 The model is built with :class:`mujoco.MjSpec` (:func:`build_spec`) and written
 to MJCF by :func:`build_xml`; ``models/hawkmoth.xml`` is that output for
-:func:`hawkmoth_morphology` (``scripts/build_models.py`` regenerates it).
+:func:`mjflap.sim.morphology.hawkmoth_morphology` (``scripts/build_models.py``
+regenerates it). The morphology, its mass properties and the MuJoCo-free
+geometry of the averaged trim live in :mod:`mjflap.sim.morphology`; this module
+holds what needs MuJoCo: the generator, loading and checking a model, its air
+properties and :func:`geometry_from_model` (a compiled model read back into a
+:class:`~mjflap.sim.morphology.BodyGeometry`).
 
 Kinematic tree (names are module constants)::
 
@@ -21,7 +26,7 @@ Frames and the eq 2.1 relation (Nakata, Liu & Bomphrey 2015):
   nose-up by ``body_angle`` in this frame (site ``body_axis`` carries the
   long-axis frame: x toward the head, z dorsal).
 * Paper global frame of the right wing (X lateral right, Y forward, Z up)
-  maps onto MuJoCo by ``M_MAP``: X -> -y, Y -> +x, Z -> +z.
+  maps onto MuJoCo by ``M_MAP`` (:data:`mjflap.sim.morphology.M_MAP`): X -> -y, Y -> +x, Z -> +z.
 * ``stroke_plane_right`` has thorax-relative rotation ``M_MAP R_X(theta_sp)``
   (paper global frame tilted by the stroke-plane angle, its origin the pivot);
   ``wing_right`` has rest rotation ``P`` (eq 2.1 permutation) relative to it and
@@ -59,20 +64,39 @@ wing loads through ``data.xfrc_applied`` (applied at the body's centre of mass,
 Units: SI throughout, angles in radians.
 """
 
+
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from mjflap.constants import AIR_DENSITY, AIR_VISCOSITY, GRAVITY, PAPER_MOTH_MASS
-from mjflap.core.kinematics import WingKinematics, hover_kinematics, rot_x, rot_y
-from mjflap.core.wing import Planform, beta_chord, hawkmoth_planform
+from mjflap.constants import AIR_DENSITY, AIR_VISCOSITY, GRAVITY
+from mjflap.core.aero import PAPER_MIRROR
+from mjflap.core.kinematics import rot_x, rot_y
+from mjflap.core.wing import Planform, hawkmoth_planform
 from mjflap.errors import InputError
+from mjflap.sim.morphology import (
+    M_MAP,
+    BodyGeometry,
+    Morphology,
+    body_inertia,
+    parallel_axis,
+    servo_gains,
+    wing_inertia,
+)
+
+__all__ = ["AIR_DENSITY_NUMERIC", "AIR_VISCOSITY_NUMERIC", "BODY_AXIS_SITE",
+           "DEFAULT_MODEL_PATH", "FEEDFORWARD_ACTUATORS", "HOVER_KEY", "IMU_SITE",
+           "JOINT_AXES", "JOINT_KINDS", "MIRROR", "MODEL_TOLERANCE", "PACKAGED_MODELS",
+           "PIVOT_SITES", "POSITION_ACTUATORS", "P_WING", "ROOT_JOINT", "SENSORS", "SIDES",
+           "STROKE_PLANE_BODIES", "THORAX", "VELOCITY_ACTUATORS", "WING_BODIES", "WING_JOINTS",
+           "air_properties", "build_spec", "build_xml", "check_model", "expected_names",
+           "geometry_from_model", "hover_wing_rotation", "load_model", "missing_names",
+           "stroke_plane_rotation", "wing_rest_rotation"]
 
 # --------------------------------------------------------------------------
 # Names
@@ -96,8 +120,6 @@ BODY_AXIS_SITE = "body_axis"
 SENSORS = ("body_gyro", "body_accelerometer", "body_quat", "body_pos")
 HOVER_KEY = "hover"
 
-#: Paper global (X right, Y forward, Z up) -> MuJoCo world (x forward, y left, z up).
-M_MAP = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 #: World reflection y -> -y and wing-frame normal flip (both diag(1, -1, 1)).
 MIRROR = np.diag([1.0, -1.0, 1.0])
 #: Eq 2.1 permutation, wing (x, y, z) -> global (Y, Z, X).
@@ -117,254 +139,6 @@ AIR_VISCOSITY_NUMERIC = "air_viscosity"
 PACKAGED_MODELS = Path(__file__).resolve().parents[1] / "models"
 DEFAULT_MODEL_PATH = PACKAGED_MODELS / "hawkmoth.xml"
 
-
-# --------------------------------------------------------------------------
-# Morphology
-# --------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class Morphology:
-    """Everything the generator needs to build one insect. SI units, radians.
-
-    body_mass: mass of the body without wings [kg] (the thorax body).
-    wing_mass: mass of ONE wing (fore- and hindwing moving together) [kg].
-    planform: strip description of one wing (wing frame, see :mod:`mjflap.core.wing`).
-    wing_thickness: plate thickness used for the inertia's out-of-plane term
-        and the visual mesh [m].
-    body_length, body_diameter: prolate-ellipsoid body (inertia, geoms) [m].
-    pivot: right wing pivot in the body-axis frame (x toward the head, y left,
-        z dorsal) relative to the centre of mass [m]; the left pivot mirrors it.
-    stroke_plane_angle: theta_sp of eq 2.1 at the hover attitude [rad].
-    body_angle: hover body pitch, long axis above the horizontal, nose-up [rad].
-    hover_kinematics: kinematics whose t = 0 state fills the ``hover`` keyframe.
-    hover_height: keyframe height of the centre of mass above the floor [m].
-    timestep: simulation step [s].
-    servo_frequency: natural frequency of the joint servos [Hz]; the gains are
-        kp = I w^2 and kv = 2 zeta I w with I the wing's moment of inertia about
-        each hinge axis at rest (see :func:`servo_gains`).
-    servo_damping_ratio: zeta of the servos.
-    joint_armature: armature of each hinge [kg m^2] (0 keeps the reaction
-        on the body exact).
-    joint_damping: viscous damping of each hinge [N m s/rad].
-    """
-
-    name: str
-    body_mass: float
-    wing_mass: float
-    planform: Planform = field(repr=False)
-    wing_thickness: float
-    body_length: float
-    body_diameter: float
-    pivot: tuple[float, float, float]
-    stroke_plane_angle: float
-    body_angle: float
-    hover_kinematics: WingKinematics = field(repr=False)
-    hover_height: float = 0.1
-    timestep: float = 1e-4
-    servo_frequency: float = 1000.0
-    servo_damping_ratio: float = 1.0
-    joint_armature: float = 0.0
-    joint_damping: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", self.name):
-            raise InputError(f"Morphology.name must be an identifier, got {self.name!r}")
-        positive = ("body_mass", "wing_mass", "wing_thickness", "body_length", "body_diameter",
-                    "timestep", "servo_frequency", "servo_damping_ratio")
-        for key in positive:
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise InputError(f"Morphology.{key} must be a finite number > 0, got {value!r}")
-        for key in ("joint_armature", "joint_damping", "hover_height"):
-            value = getattr(self, key)
-            if not (math.isfinite(value) and value >= 0):
-                raise InputError(f"Morphology.{key} must be finite and >= 0, got {value!r}")
-        for key in ("stroke_plane_angle", "body_angle"):
-            value = getattr(self, key)
-            if not (math.isfinite(value) and abs(value) < math.pi / 2):
-                raise InputError(f"Morphology.{key} must be an angle in (-pi/2, pi/2) rad, "
-                                 f"got {value!r} (degrees? use math.radians)")
-        pivot = tuple(float(v) for v in self.pivot)
-        if len(pivot) != 3 or not all(math.isfinite(v) for v in pivot):
-            raise InputError(f"Morphology.pivot must be 3 finite numbers, got {self.pivot!r}")
-        if pivot[1] >= 0:
-            raise InputError(f"Morphology.pivot is the RIGHT pivot and needs y < 0 "
-                             f"(MuJoCo y points left), got {self.pivot!r}")
-        object.__setattr__(self, "pivot", pivot)
-        if not isinstance(self.planform, Planform):
-            raise InputError(f"Morphology.planform must be a Planform, got {type(self.planform)}")
-        if not isinstance(self.hover_kinematics, WingKinematics):
-            raise InputError("Morphology.hover_kinematics must be a WingKinematics, "
-                             f"got {type(self.hover_kinematics)}")
-        if self.timestep * self.hover_kinematics.frequency > 0.02:
-            raise InputError(f"Morphology.timestep {self.timestep!r} s gives fewer than 50 steps "
-                             "per wingbeat")
-
-    @property
-    def total_mass(self) -> float:
-        """Body plus two wings [kg]."""
-        return self.body_mass + 2.0 * self.wing_mass
-
-    def with_(self, **changes) -> Morphology:
-        """A copy with some fields changed (validated again)."""
-        return replace(self, **changes)
-
-
-# --------------------------------------------------------------------------
-# Presets
-# --------------------------------------------------------------------------
-
-#: Manduca sexta body mass 1.579 g (Willmott & Ellington 1997a; the mass used
-#: by Nakata et al. 2015, section 4) [kg].
-HAWKMOTH_BODY_MASS = PAPER_MOTH_MASS
-#: Mass of one wing pair (fore + hindwing of one side) as a fraction of body
-#: mass. APPROXIMATE: the wings of Manduca make up a few per cent of body mass
-#: (Willmott & Ellington 1997b, morphology); the exact table value could not be
-#: checked here, so 2.5 % per side (5 % for all four wings) is used.
-HAWKMOTH_WING_MASS_FRACTION = 0.025
-#: Body length of an adult Manduca sexta, ~45 mm (approximate, adult moths
-#: measure 40-50 mm); body diameter ~11 mm (approximate, thorax width) [m].
-HAWKMOTH_BODY_LENGTH = 45e-3
-HAWKMOTH_BODY_DIAMETER = 11e-3
-#: Wing pivot relative to the centre of mass in the body-axis frame: 6 mm toward
-#: the head, 4.5 mm lateral (about half the thorax width) and 3 mm dorsal.
-#: Modelling estimate (pivots slightly above and forward of the centre of mass).
-HAWKMOTH_PIVOT = (6e-3, -4.5e-3, 3e-3)
-#: Hover body angle 39 deg nose-up (Willmott & Ellington 1997a report body
-#: angles near 40 deg at hover; value as stated in the brief, approximate).
-HAWKMOTH_BODY_ANGLE = math.radians(39.0)
-#: Wing membrane thickness for the inertia's out-of-plane term and visuals
-#: (~0.1 mm, order of magnitude of a lepidopteran wing membrane; it changes the
-#: wing inertia by < 1e-5 relative).
-HAWKMOTH_WING_THICKNESS = 0.1e-3
-
-
-def hawkmoth_morphology() -> Morphology:
-    """The hovering hawkmoth (Manduca sexta) of Nakata et al. (2015)."""
-    kin = hover_kinematics()
-    return Morphology(
-        name="hawkmoth",
-        body_mass=HAWKMOTH_BODY_MASS,
-        wing_mass=HAWKMOTH_WING_MASS_FRACTION * HAWKMOTH_BODY_MASS,
-        planform=hawkmoth_planform(),
-        wing_thickness=HAWKMOTH_WING_THICKNESS,
-        body_length=HAWKMOTH_BODY_LENGTH,
-        body_diameter=HAWKMOTH_BODY_DIAMETER,
-        pivot=HAWKMOTH_PIVOT,
-        stroke_plane_angle=kin.stroke_plane_angle,  # -15 deg, kinematics.HAWKMOTH_HOVER
-        body_angle=HAWKMOTH_BODY_ANGLE,
-        hover_kinematics=kin,
-    )
-
-
-#: Bumblebee (Bombus terrestris) numbers, ILLUSTRATIVE: wing length 13.2 mm and
-#: body mass 175 mg are commonly used Bombus values (Dudley & Ellington 1990);
-#: mean chord 4.0 mm follows from an aspect ratio 4R^2/S ~ 6.6; r1 = 0.50,
-#: r2 = 0.55 are typical Ellington (1984) moments for bees; one wing 0.3 % of
-#: body mass; hover body angle 57 deg and a horizontal stroke plane as in
-#: Dudley & Ellington (1990). Flapping frequency 150 Hz.
-BUMBLEBEE = {
-    "wing_length": 13.2e-3, "mean_chord": 4.0e-3, "r1": 0.50, "r2": 0.55,
-    "body_mass": 175e-6, "wing_mass_fraction": 0.003, "body_length": 20e-3,
-    "body_diameter": 8e-3, "pivot": (2e-3, -2.5e-3, 1.5e-3),
-    "body_angle": math.radians(57.0), "frequency": 150.0,
-}
-
-
-def bumblebee_morphology() -> Morphology:
-    """An illustrative bumblebee scaled from the WABBIT bumblebee (R = 1) to
-    R = 13.2 mm; see :data:`BUMBLEBEE` for the (illustrative) sources."""
-    b = BUMBLEBEE
-    strips = 100
-    edges = np.linspace(0.0, 1.0, strips + 1)
-    r_hat = 0.5 * (edges[1:] + edges[:-1])
-    c = b["mean_chord"] * beta_chord(r_hat, b["r1"], b["r2"])
-    c *= b["mean_chord"] / (np.sum(c) / strips)
-    planform = Planform(r=r_hat * b["wing_length"], dr=np.diff(edges) * b["wing_length"],
-                        x_le=0.25 * c, x_te=-0.75 * c, name="bumblebee",
-                        source="illustrative, see mjflap.sim.model.BUMBLEBEE")
-    from mjflap.core.kinematics import HAWKMOTH_HOVER  # same waveform, bee frequency and plane
-    kin = hover_kinematics(replace(HAWKMOTH_HOVER, frequency=b["frequency"],
-                                   stroke_plane_angle=0.0), name="bumblebee-hover")
-    return Morphology(
-        name="bumblebee",
-        body_mass=b["body_mass"],
-        wing_mass=b["wing_mass_fraction"] * b["body_mass"],
-        planform=planform,
-        wing_thickness=20e-6,
-        body_length=b["body_length"],
-        body_diameter=b["body_diameter"],
-        pivot=b["pivot"],
-        stroke_plane_angle=0.0,
-        body_angle=b["body_angle"],
-        hover_kinematics=kin,
-        hover_height=0.05,
-        timestep=2e-5,
-        servo_frequency=5000.0,
-    )
-
-
-# --------------------------------------------------------------------------
-# Mass properties
-# --------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class WingInertia:
-    """Thin uniform plate of the planform, wing frame. mass [kg], com (3,) [m],
-    inertia_com (3, 3) about the centre of mass [kg m^2], inertia_pivot (3, 3)
-    about the pivot [kg m^2]."""
-
-    mass: float
-    com: np.ndarray
-    inertia_com: np.ndarray
-    inertia_pivot: np.ndarray
-
-
-def wing_inertia(planform: Planform, mass: float, thickness: float) -> WingInertia:
-    """Mass properties of a flat wing of uniform areal density ``mass / area``.
-
-    Exact per strip (a strip is a rectangle x in [x_te, x_le], z in
-    [r - dr/2, r + dr/2]); the plate thickness adds ``m t^2 / 12`` to the two
-    in-plane axes so that the inertia is strictly physical.
-    """
-    sigma = mass / planform.area
-    r, dr, le, te = planform.r, planform.dr, planform.x_le, planform.x_te
-    c = le - te
-    sxx = sigma * np.sum(dr * (le**3 - te**3) / 3.0)  # int x^2 dm
-    szz = sigma * np.sum(c * (r**2 * dr + dr**3 / 12.0))  # int z^2 dm
-    sxz = sigma * np.sum(r * dr * (le**2 - te**2) / 2.0)  # int x z dm
-    com = np.array([sigma * np.sum(dr * (le**2 - te**2) / 2.0), 0.0,
-                    sigma * np.sum(c * dr * r)]) / mass
-    syy = mass * thickness**2 / 12.0
-    second = np.array([[sxx, 0.0, sxz], [0.0, syy, 0.0], [sxz, 0.0, szz]])
-    pivot = np.trace(second) * np.eye(3) - second
-    shift = mass * (com @ com * np.eye(3) - np.outer(com, com))
-    return WingInertia(mass=mass, com=com, inertia_com=pivot - shift, inertia_pivot=pivot)
-
-
-def body_inertia(morph: Morphology) -> np.ndarray:
-    """Principal inertia (long axis, lateral, dorsal) of a uniform prolate
-    ellipsoid of the body's mass, length and diameter [kg m^2], shape (3,)."""
-    a, b = morph.body_length / 2, morph.body_diameter / 2
-    m = morph.body_mass
-    return np.array([2 * b * b, a * a + b * b, a * a + b * b]) * m / 5.0
-
-
-def servo_gains(morph: Morphology) -> dict[str, tuple[float, float]]:
-    """(kp [N m/rad], kv [N m s/rad]) per joint kind, from the wing's moment of
-    inertia about each hinge axis at rest (stroke: y, deviation: x, pitch: z)."""
-    inertia = wing_inertia(morph.planform, morph.wing_mass, morph.wing_thickness)
-    w = 2.0 * math.pi * morph.servo_frequency
-    axes = {"stroke": 1, "deviation": 0, "pitch": 2}
-    gains = {}
-    for kind, k in axes.items():
-        i_axis = inertia.inertia_pivot[k, k] + morph.joint_armature
-        gains[kind] = (i_axis * w * w, 2.0 * morph.servo_damping_ratio * i_axis * w)
-    return gains
-
-
 # --------------------------------------------------------------------------
 # Rotations
 # --------------------------------------------------------------------------
@@ -379,18 +153,61 @@ def _quat(mat: np.ndarray) -> np.ndarray:
 
 
 def stroke_plane_rotation(morph: Morphology, side: str) -> np.ndarray:
-    """Rotation of ``stroke_plane_<side>`` relative to the thorax, (3, 3)."""
+    """Rotation of body ``stroke_plane_<side>`` relative to the thorax.
+
+    Right: ``M_MAP R_X(theta_sp)`` (the paper's global frame tilted by the
+    stroke-plane angle of eq 2.1); left: its mirror image ``S R D`` (module doc).
+
+    Parameters
+    ----------
+    morph : Morphology
+        Its ``stroke_plane_angle`` theta_sp [rad].
+    side : {"right", "left"}
+        Which wing.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        Stroke-plane frame -> thorax frame (MuJoCo axes).
+    """
     right = M_MAP @ rot_x(morph.stroke_plane_angle)
     return right if side == "right" else MIRROR @ right @ MIRROR
 
 
 def wing_rest_rotation(side: str) -> np.ndarray:
-    """Rest rotation of ``wing_<side>`` relative to its stroke-plane body."""
+    """Rest rotation of body ``wing_<side>`` relative to its stroke-plane body.
+
+    Parameters
+    ----------
+    side : {"right", "left"}
+        Which wing.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        The eq 2.1 permutation ``P`` (right) or ``D P D`` (left): wing frame at
+        zero joint angles -> stroke-plane frame.
+    """
     return P_WING if side == "right" else MIRROR @ P_WING @ MIRROR
 
 
 def hover_wing_rotation(morph: Morphology, side: str, phi, theta, alpha) -> np.ndarray:
-    """World rotation of a wing in the hover keyframe (the eq 2.1 target)."""
+    """World rotation of a wing with the thorax at its hover attitude (eq 2.1 target).
+
+    Parameters
+    ----------
+    morph : Morphology
+        Its ``stroke_plane_angle`` theta_sp [rad].
+    side : {"right", "left"}
+        Which wing (the left one is the mirror image ``S R D``).
+    phi, theta, alpha : float
+        Stroke, deviation and pitch angles of eq 2.1 [rad].
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        Wing frame -> MuJoCo world, ``M_MAP T_w-g(theta_sp, phi, theta, alpha)``.
+    """
     from mjflap.core.kinematics import rotation_wing_to_global
 
     right = M_MAP @ rotation_wing_to_global(morph.stroke_plane_angle, phi, theta, alpha)
@@ -426,13 +243,9 @@ def _wing_mesh(planform: Planform, thickness: float, stations: int = 16):
     return np.array(verts).ravel(), np.array(faces, dtype=int).ravel()
 
 
-def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
-    """The insect as an :class:`mujoco.MjSpec`.
 
-    ``free=False`` welds the thorax to the world at its hover pose (no root
-    joint), for tethered tests.
-    """
-    spec = mujoco.MjSpec()
+def _add_options(spec: mujoco.MjSpec, morph: Morphology) -> None:
+    """Compiler and physics options; the air properties as custom numerics."""
     spec.modelname = morph.name
     spec.compiler.degree = False
     spec.compiler.autolimits = True
@@ -444,7 +257,9 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
     spec.add_numeric(name=AIR_DENSITY_NUMERIC, data=[AIR_DENSITY])
     spec.add_numeric(name=AIR_VISCOSITY_NUMERIC, data=[AIR_VISCOSITY])
 
-    # ---- defaults --------------------------------------------------------
+
+def _add_defaults(spec: mujoco.MjSpec, morph: Morphology) -> dict[str, mujoco.MjsDefault]:
+    """Default classes ``<name>`` > visual, collision, wing, sensor_site (by role)."""
     main = spec.add_default(morph.name, spec.default)
     visual = spec.add_default("visual", main)
     visual.geom.contype = 0
@@ -467,39 +282,48 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
     sensor_site = spec.add_default("sensor_site", main)
     sensor_site.site.group = 4
     sensor_site.site.size = [0.5e-3, 0.0, 0.0]
+    return {"visual": visual, "collision": collision, "wing": wing_cls,
+            "sensor_site": sensor_site}
 
+
+def _add_assets(spec: mujoco.MjSpec, morph: Morphology) -> None:
+    """Materials and the wing's slab mesh."""
     spec.add_material(name="body", rgba=[0.45, 0.36, 0.28, 1.0])
     spec.add_material(name="wing", rgba=[0.55, 0.47, 0.38, 0.6])
     verts, faces = _wing_mesh(morph.planform, morph.wing_thickness)
     spec.add_mesh(name="wing", uservert=verts.tolist(), userface=faces.tolist())
 
-    # ---- thorax ----------------------------------------------------------
+
+def _add_thorax(spec: mujoco.MjSpec, morph: Morphology, free: bool,
+                defaults: dict[str, mujoco.MjsDefault]) -> mujoco.MjsBody:
+    """The thorax: free joint (if ``free``), ellipsoid inertia and geoms, sensor sites."""
     thorax = spec.worldbody.add_body(name=THORAX, childclass=morph.name)
+    thorax.pos = [0.0, 0.0, morph.hover_height]
     if free:
-        thorax.pos = [0.0, 0.0, morph.hover_height]
         thorax.add_freejoint(name=ROOT_JOINT)
-    else:
-        thorax.pos = [0.0, 0.0, morph.hover_height]
-    chi = morph.body_angle
-    axis_rot = rot_y(-chi)  # body-axis frame in the (level) thorax frame
+    axis_quat = _quat(rot_y(-morph.body_angle)).tolist()  # body-axis frame in the thorax's
     thorax.explicitinertial = True
     thorax.mass = morph.body_mass
     thorax.ipos = [0.0, 0.0, 0.0]
-    thorax.iquat = _quat(axis_rot).tolist()
+    thorax.iquat = axis_quat
     thorax.inertia = body_inertia(morph).tolist()
     half = [morph.body_length / 2, morph.body_diameter / 2, morph.body_diameter / 2]
-    thorax.add_geom(name="body_visual", default=visual, type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
-                    size=half, quat=_quat(axis_rot).tolist(), material="body")
-    thorax.add_geom(name="body_collision", default=collision,
-                    type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=half,
-                    quat=_quat(axis_rot).tolist())
-    thorax.add_site(name=IMU_SITE, default=sensor_site)
-    thorax.add_site(name=BODY_AXIS_SITE, default=sensor_site, quat=_quat(axis_rot).tolist())
+    thorax.add_geom(name="body_visual", default=defaults["visual"],
+                    type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=half, quat=axis_quat,
+                    material="body")
+    thorax.add_geom(name="body_collision", default=defaults["collision"],
+                    type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=half, quat=axis_quat)
+    thorax.add_site(name=IMU_SITE, default=defaults["sensor_site"])
+    thorax.add_site(name=BODY_AXIS_SITE, default=defaults["sensor_site"], quat=axis_quat)
+    return thorax
 
+
+def _add_wings(thorax: mujoco.MjsBody, morph: Morphology, wing_cls: mujoco.MjsDefault) -> None:
+    """Per side: stroke-plane body with the pivot site, wing body with its three hinges."""
+    axis_rot = rot_y(-morph.body_angle)  # body-axis frame in the (level) thorax frame
     inertia = wing_inertia(morph.planform, morph.wing_mass, morph.wing_thickness)
     ic = inertia.inertia_com
     full = [ic[0, 0], ic[1, 1], ic[2, 2], ic[0, 1], ic[0, 2], ic[1, 2]]
-    gains = servo_gains(morph)
     pivot_body = np.array(morph.pivot)
     for side in SIDES:
         p = pivot_body if side == "right" else MIRROR @ pivot_body
@@ -517,15 +341,16 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
         wing.add_geom(name=f"wing_{side}_visual", default=wing_cls,
                       type=mujoco.mjtGeom.mjGEOM_MESH, meshname="wing", material="wing")
 
-    # ---- actuators: position servo, velocity servo, feedforward torque ---
+
+def _add_actuators(spec: mujoco.MjSpec, morph: Morphology) -> None:
+    """Per hinge: position servo, velocity servo (:func:`servo_gains`), feedforward motor."""
+    gains = servo_gains(morph)
     for joint in WING_JOINTS:
-        kind = joint.split("_")[0]
-        kp, kv = gains[kind]
+        kp, _ = gains[joint.split("_")[0]]
         act = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=kp)
     for joint in WING_JOINTS:
-        kind = joint.split("_")[0]
-        kp, kv = gains[kind]
+        _, kv = gains[joint.split("_")[0]]
         act = spec.add_actuator(name=f"{joint}_vel", target=joint,
                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_velocity(kv=kv)
@@ -534,7 +359,9 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()
 
-    # ---- sensors -----------------------------------------------------------
+
+def _add_sensors(spec: mujoco.MjSpec) -> None:
+    """Body gyro and accelerometer at the IMU site, thorax frame quaternion and position."""
     site = mujoco.mjtObj.mjOBJ_SITE
     spec.add_sensor(name="body_gyro", type=mujoco.mjtSensor.mjSENS_GYRO, objtype=site,
                     objname=IMU_SITE)
@@ -545,7 +372,9 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
     spec.add_sensor(name="body_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
                     objtype=mujoco.mjtObj.mjOBJ_BODY, objname=THORAX)
 
-    # ---- hover keyframe: kinematics at t = 0, both wings, body at rest ----
+
+def _add_hover_key(spec: mujoco.MjSpec, morph: Morphology, free: bool) -> None:
+    """Keyframe ``hover``: the kinematics at t = 0 on both wings, body at rest."""
     state = morph.hover_kinematics.evaluate(np.array([0.0]))
     q = [float(a[0]) for a in state.angles] * 2
     qd = [float(a[0]) for a in state.rates] * 2
@@ -553,6 +382,40 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
     root_v = [0.0] * 6 if free else []
     spec.add_key(name=HOVER_KEY, qpos=root_q + q, qvel=root_v + qd,
                  ctrl=q + qd + [0.0] * len(WING_JOINTS))
+
+
+def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
+    """The insect as a :class:`mujoco.MjSpec` (kinematic tree and frames: module doc).
+
+    Options (implicit-fast integrator, gravity -9.81 m/s^2 along z, MuJoCo's
+    fluid model off, air density and viscosity as custom numerics), default
+    classes by role, the thorax with its ellipsoid inertia, the two stroke-plane
+    and wing bodies (eq 2.1 frames, wing inertia of a thin plate), position,
+    velocity and feedforward actuators per hinge, body sensors and the
+    ``hover`` keyframe.
+
+    Parameters
+    ----------
+    morph : Morphology
+        The insect (SI units, radians).
+    free : bool, default True
+        False welds the thorax to the world at its hover pose (no root joint),
+        for tethered tests.
+
+    Returns
+    -------
+    mujoco.MjSpec
+        The uncompiled model (``.compile()`` gives the MjModel).
+    """
+    spec = mujoco.MjSpec()
+    _add_options(spec, morph)
+    defaults = _add_defaults(spec, morph)
+    _add_assets(spec, morph)
+    thorax = _add_thorax(spec, morph, free, defaults)
+    _add_wings(thorax, morph, defaults["wing"])
+    _add_actuators(spec, morph)
+    _add_sensors(spec)
+    _add_hover_key(spec, morph, free)
     return spec
 
 
@@ -562,8 +425,24 @@ _EXACT_QUAT_BODIES = tuple(STROKE_PLANE_BODIES.values()) + tuple(WING_BODIES.val
 
 
 def build_xml(morph: Morphology, *, free: bool = True) -> str:
-    """MJCF text of :func:`build_spec`, with the frame quaternions of the
-    stroke-plane and wing bodies written at full double precision."""
+    """MJCF text of :func:`build_spec`, frame quaternions at full precision.
+
+    MuJoCo's writer keeps 6 digits; the quaternions of the stroke-plane and
+    wing bodies are rewritten at full double precision so that the eq 2.1
+    relation of the compiled model holds to rounding error.
+
+    Parameters
+    ----------
+    morph : Morphology
+        The insect.
+    free : bool, default True
+        False: the thorax welded to the world (no root joint).
+
+    Returns
+    -------
+    str
+        The MJCF document, with a header comment naming its generator.
+    """
     spec = build_spec(morph, free=free)
     xml = spec.to_xml()
     for name in _EXACT_QUAT_BODIES:
@@ -591,8 +470,23 @@ def _fmt(value: float) -> str:
 def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     """Load an insect model (default: the packaged hawkmoth) and check it.
 
-    Without ``path`` the packaged ``hawkmoth.xml`` (:data:`DEFAULT_MODEL_PATH`,
-    a byte-equal mirror of the repository's ``models/hawkmoth.xml``) is used.
+    Parameters
+    ----------
+    path : str or Path, optional
+        MJCF file. Without it the packaged ``hawkmoth.xml``
+        (:data:`DEFAULT_MODEL_PATH`, a byte-equal mirror of the repository's
+        ``models/hawkmoth.xml``) is used.
+
+    Returns
+    -------
+    mujoco.MjModel
+        The compiled model, checked by :func:`check_model`.
+
+    Raises
+    ------
+    InputError
+        No file at ``path``, MuJoCo cannot load it, or it lacks elements
+        mjflap needs.
     """
     path = DEFAULT_MODEL_PATH if path is None else Path(path)
     if not path.is_file():
@@ -606,7 +500,18 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
 
 
 def expected_names(*, free: bool = True) -> dict[str, tuple[str, ...]]:
-    """Element names mjflap requires, by kind (body, joint, site, actuator, sensor)."""
+    """Element names mjflap requires of an insect model, by kind.
+
+    Parameters
+    ----------
+    free : bool, default True
+        Whether the free root joint is required.
+
+    Returns
+    -------
+    dict of str to tuple of str
+        ``body``, ``joint``, ``site``, ``actuator``, ``sensor`` -> names.
+    """
     return {
         "body": (THORAX, *WING_BODIES.values()),
         "joint": ((ROOT_JOINT,) if free else ()) + WING_JOINTS,
@@ -622,9 +527,21 @@ _OBJ = {"body": mujoco.mjtObj.mjOBJ_BODY, "joint": mujoco.mjtObj.mjOBJ_JOINT,
 
 
 def missing_names(model: mujoco.MjModel, *, free: bool | None = None) -> dict[str, list[str]]:
-    """Expected names absent from ``model``, by kind (empty lists when complete).
+    """Expected names absent from ``model``, by kind.
 
-    ``free=None`` requires the root joint only if the model has a free joint.
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model to inspect.
+    free : bool, optional
+        Require the root joint; None requires it only if the model has a free
+        joint.
+
+    Returns
+    -------
+    dict of str to list of str
+        Kind (as :func:`expected_names`) -> missing names (empty lists when
+        complete).
     """
     if free is None:
         free = bool(np.any(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE))
@@ -635,8 +552,21 @@ def missing_names(model: mujoco.MjModel, *, free: bool | None = None) -> dict[st
 
 
 def check_model(model: mujoco.MjModel, *, free: bool | None = None) -> None:
-    """Raise :class:`InputError` listing every missing body, joint, site,
-    actuator and sensor name, and wing joints that are not hinges."""
+    """Check that ``model`` has every element mjflap needs.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model to check.
+    free : bool, optional
+        As for :func:`missing_names`.
+
+    Raises
+    ------
+    InputError
+        Listing every missing body, joint, site, actuator and sensor name, and
+        wing joints that are not hinges.
+    """
     missing = missing_names(model, free=free)
     problems = [f"missing {kind}s: {', '.join(names)}" for kind, names in missing.items()
                 if names]
@@ -649,11 +579,168 @@ def check_model(model: mujoco.MjModel, *, free: bool | None = None) -> None:
 
 
 def air_properties(model: mujoco.MjModel) -> tuple[float, float]:
-    """(density [kg/m^3], dynamic viscosity [Pa s]) stored in the model's custom
-    numerics; falls back to :data:`mjflap.constants.AIR_DENSITY` and
-    :data:`~mjflap.constants.AIR_VISCOSITY` when absent."""
+    """Air density and viscosity stored in the model's custom numerics.
+
+    MuJoCo's own fluid model is off (``option density="0"``); mjflap's air is
+    the ``<custom><numeric>`` ``air_density`` and ``air_viscosity``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        An insect model.
+
+    Returns
+    -------
+    tuple of float
+        (density [kg/m^3], dynamic viscosity [Pa s]); each falls back to
+        :data:`mjflap.constants.AIR_DENSITY` / :data:`~mjflap.constants.AIR_VISCOSITY`
+        when absent.
+    """
     def numeric(name: str, default: float) -> float:
         nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
         return float(model.numeric_data[model.numeric_adr[nid]]) if nid >= 0 else default
 
     return numeric(AIR_DENSITY_NUMERIC, AIR_DENSITY), numeric(AIR_VISCOSITY_NUMERIC, AIR_VISCOSITY)
+
+
+# --------------------------------------------------------------------------
+# The averaged trim's geometry read off a compiled model
+# --------------------------------------------------------------------------
+
+#: tolerance of the model checks of :func:`geometry_from_model` (rotations,
+#: left/right symmetry relative to the pivot distance and the wing mass)
+MODEL_TOLERANCE = 1e-4
+
+
+def geometry_from_model(model: mujoco.MjModel, planform: Planform | None = None, *,
+                        source: str = "") -> BodyGeometry:
+    """The averaged trim's :class:`~mjflap.sim.morphology.BodyGeometry` read off a model.
+
+    Evaluated at ``qpos0`` (``mj_kinematics``). Body: every body of the thorax
+    subtree except the two wings, lumped at its combined centre of mass (origin
+    of B); B = the thorax frame in paper axes (``M_MAP^T``; the thorax frame is
+    level at the hover attitude, module doc). Wing: mass, centre of mass and
+    inertia of ``wing_right`` in its body frame (the eq 2.1 wing frame). Pivot:
+    site ``pivot_right``. Stroke plane: ``stroke_plane_right`` relative to the
+    thorax must be ``M_MAP R_X(theta_sp)`` and ``wing_right`` relative to it
+    the eq 2.1 permutation; the left side must mirror the right (mass, pivot,
+    stroke plane), within :data:`MODEL_TOLERANCE`. Gravity: ``opt.gravity``
+    must point along -z. A model without a free joint is fine here.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        An insect model (names of this module).
+    planform : Planform, optional
+        The wing's strips, for the wing length (default the hawkmoth's).
+    source : str, default ""
+        Where the model comes from (a file name), for messages and
+        ``BodyGeometry.source``.
+
+    Returns
+    -------
+    BodyGeometry
+        Masses [kg], pivot [m] and inertias [kg m^2] in B, gravity [m/s^2]
+        and the stroke-plane angle theta_sp [rad].
+
+    Raises
+    ------
+    InputError
+        Naming what does not fit (missing elements, gravity, asymmetry,
+        frames that are not those of this generator).
+    """
+    what = f"trim: model {source}" if source else "trim: model"
+    check_model(model)
+    if planform is None:
+        planform = hawkmoth_planform()
+    g = np.asarray(model.opt.gravity, float)
+    if not (g[2] < 0 and np.all(np.abs(g[:2]) <= MODEL_TOLERANCE * abs(g[2]))):
+        raise InputError(f"{what}: option gravity {g.tolist()} must point along -z (the trim "
+                         "balances the weight against the world z axis)")
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    obj = mujoco.mjtObj
+    bid = {n: mujoco.mj_name2id(model, obj.mjOBJ_BODY, n) for n in
+           (THORAX, *WING_BODIES.values(), *STROKE_PLANE_BODIES.values())}
+    thorax = bid[THORAX]
+    r_t = data.xmat[thorax].reshape(3, 3)
+    m_body, com_w, i_w = _lumped_body(model, data, thorax,
+                                      {bid[WING_BODIES[s]] for s in WING_BODIES}, what)
+
+    def in_thorax(v: np.ndarray) -> np.ndarray:
+        return r_t.T @ (np.asarray(v, float) - data.xpos[thorax])
+
+    to_b = M_MAP.T @ r_t.T  # world -> B
+    com_t = in_thorax(com_w)
+    site = {s: mujoco.mj_name2id(model, obj.mjOBJ_SITE, n) for s, n in PIVOT_SITES.items()}
+    pivot = {s: M_MAP.T @ (in_thorax(data.site_xpos[site[s]]) - com_t) for s in site}
+    wr, wl = bid[WING_BODIES["right"]], bid[WING_BODIES["left"]]
+    m_w = float(model.body_mass[wr])
+    scale = float(np.linalg.norm(pivot["right"])) or 1.0
+    if abs(model.body_mass[wl] - m_w) > MODEL_TOLERANCE * max(m_w, 1e-300) or np.max(np.abs(
+            pivot["left"] - PAPER_MIRROR @ pivot["right"])) > MODEL_TOLERANCE * scale:
+        raise InputError(f"{what}: the left wing does not mirror the right one (mass "
+                         f"{model.body_mass[wl]!r} vs {m_w!r} kg; pivots in paper axes "
+                         f"{pivot['left'].tolist()} vs {pivot['right'].tolist()} m); the "
+                         "averaged trim assumes a left/right symmetric insect")
+    theta_sp = _stroke_plane_angle(data, r_t, bid, what)
+    r_wing = data.ximat[wr].reshape(3, 3)  # inertial frame of the wing, world
+    wing_frame = data.xmat[wr].reshape(3, 3)
+    i_wing = wing_frame.T @ r_wing @ np.diag(model.body_inertia[wr]) @ r_wing.T @ wing_frame
+    return BodyGeometry(pivot_right=pivot["right"], body_mass=m_body, wing_mass=m_w,
+                        wing_com=np.array(model.body_ipos[wr], float),
+                        wing_inertia_com=0.5 * (i_wing + i_wing.T),
+                        body_inertia=to_b @ i_w @ to_b.T,
+                        wing_length=float(planform.r[-1] + 0.5 * planform.dr[-1]),
+                        gravity=float(-g[2]), stroke_plane_angle=theta_sp,
+                        source=source or "MuJoCo model")
+
+
+def _lumped_body(model: mujoco.MjModel, data: mujoco.MjData, thorax: int, wings: set[int],
+                 what: str) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass [kg], centre of mass (world) [m] and inertia about it (world axes)
+    [kg m^2] of the thorax subtree without the wings' subtrees."""
+    def inertia_world(b: int) -> np.ndarray:
+        r = data.ximat[b].reshape(3, 3)
+        return r @ np.diag(model.body_inertia[b]) @ r.T
+
+    body = [b for b in range(model.nbody) if b not in wings and _in_subtree(model, b, thorax)
+            and not any(_in_subtree(model, b, w) for w in wings)]
+    masses = np.array([model.body_mass[b] for b in body])
+    m_body = float(masses.sum())
+    if not m_body > 0:
+        raise InputError(f"{what}: the thorax subtree has no mass outside the wings")
+    com_w = sum(model.body_mass[b] * data.xipos[b] for b in body) / m_body
+    i_w = sum(inertia_world(b) + parallel_axis(float(model.body_mass[b]), data.xipos[b] - com_w)
+              for b in body)
+    return m_body, com_w, i_w
+
+
+def _stroke_plane_angle(data: mujoco.MjData, r_t: np.ndarray, bid: dict[str, int],
+                        what: str) -> float:
+    """theta_sp [rad] of ``stroke_plane_right`` relative to the thorax (rotation
+    ``r_t``, world), after checking the frames are those of :func:`build_spec`."""
+    plane = r_t.T @ data.xmat[bid[STROKE_PLANE_BODIES["right"]]].reshape(3, 3)
+    rx = M_MAP.T @ plane
+    theta_sp = math.atan2(rx[2, 1], rx[1, 1])
+    if np.max(np.abs(rx - rot_x(theta_sp))) > MODEL_TOLERANCE:
+        raise InputError(f"{what}: body {STROKE_PLANE_BODIES['right']!r} is not turned "
+                         "about the lateral axis only (expected M_MAP R_X(theta_sp) relative "
+                         "to the thorax, mjflap.sim.model)")
+    rest = plane.T @ r_t.T @ data.xmat[bid[WING_BODIES["right"]]].reshape(3, 3)
+    if np.max(np.abs(rest - P_WING)) > MODEL_TOLERANCE:
+        raise InputError(f"{what}: body {WING_BODIES['right']!r} at zero joint angles is not "
+                         "the eq 2.1 wing frame of its stroke plane (rest rotation P)")
+    left_plane = r_t.T @ data.xmat[bid[STROKE_PLANE_BODIES["left"]]].reshape(3, 3)
+    if np.max(np.abs(left_plane - MIRROR @ plane @ MIRROR)) > MODEL_TOLERANCE:
+        raise InputError(f"{what}: the left stroke plane does not mirror the right one")
+    return theta_sp
+
+
+def _in_subtree(model: mujoco.MjModel, body: int, root: int) -> bool:
+    """True if ``body`` is ``root`` or one of its descendants."""
+    while body > 0:
+        if body == root:
+            return True
+        body = int(model.body_parentid[body])
+    return body == root

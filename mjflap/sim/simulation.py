@@ -1207,7 +1207,8 @@ def _held_spec(spec: mujoco.MjSpec) -> mujoco.MjSpec:
 def held_model(model_path: str | Path | None = None) -> mujoco.MjModel:
     """The insect model with its body held still (welded to the world at the
     model's thorax pose), from a file or the default hawkmoth."""
-    from mjflap.sim.model import build_spec, hawkmoth_morphology
+    from mjflap.sim.model import build_spec
+    from mjflap.sim.morphology import hawkmoth_morphology
 
     if model_path is None:
         spec = build_spec(hawkmoth_morphology(), free=False)

@@ -1,0 +1,526 @@
+"""The insect's morphology and its mass properties, without MuJoCo.
+
+A :class:`Morphology` is everything the MJCF generator
+(:func:`mjflap.sim.model.build_spec`) needs to build one insect: body and wing
+masses, the wing planform (:mod:`mjflap.core.wing`), body size, wing pivots,
+stroke-plane and body angles, the hover kinematics of the keyframe and the
+servo settings. This module holds that value object, the presets
+(:func:`hawkmoth_morphology`, the hovering *Manduca sexta* of Nakata, Liu &
+Bomphrey 2015; the illustrative :func:`bumblebee_morphology`), the mass
+properties (:func:`wing_inertia`, :func:`body_inertia`, :func:`servo_gains`,
+:func:`parallel_axis`) and the insect's geometry in the paper's axes that the
+wingbeat-averaged trim (:mod:`mjflap.flight.trim`) works with
+(:class:`BodyGeometry`, :func:`body_geometry`). It imports numpy and
+:mod:`mjflap.core` only, so the averaged trim and the optimiser never load
+MuJoCo; the geometry read off a compiled MuJoCo model is
+:func:`mjflap.sim.model.geometry_from_model`.
+
+Frames (see :mod:`mjflap.sim.model` for the full tree):
+
+* thorax frame (MuJoCo axes): x forward, y left, z up, origin at the body's
+  centre of mass, level at the hover attitude; the body's long axis is pitched
+  nose-up by ``body_angle`` in it (body-axis frame: x toward the head, y left,
+  z dorsal, ``R_y(-body_angle)`` relative to the thorax frame);
+* body frame B of the trim: the paper's global frame of the right wing
+  (fig 1: X lateral right, Y forward, Z up) attached to the thorax,
+  ``B = M_MAP^T`` (thorax axes) with :data:`M_MAP`;
+* wing frame (eq 2.1): x chordwise toward the leading edge, y normal, z along
+  the span, origin at the pivot.
+
+Units: SI throughout (kg, m, s), angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from mjflap.constants import GRAVITY, PAPER_MOTH_MASS
+from mjflap.core.aero import PAPER_MIRROR
+from mjflap.core.kinematics import HAWKMOTH_HOVER, WingKinematics, hover_kinematics, rot_y
+from mjflap.core.wing import Planform, beta_chord, hawkmoth_planform
+from mjflap.errors import InputError
+
+__all__ = ["BUMBLEBEE", "HAWKMOTH_BODY_ANGLE", "HAWKMOTH_BODY_DIAMETER", "HAWKMOTH_BODY_LENGTH",
+           "HAWKMOTH_BODY_MASS", "HAWKMOTH_PIVOT", "HAWKMOTH_WING_MASS_FRACTION",
+           "HAWKMOTH_WING_THICKNESS", "M_MAP", "BodyGeometry", "Morphology", "WingInertia",
+           "body_geometry", "body_inertia", "bumblebee_morphology", "hawkmoth_morphology",
+           "parallel_axis", "servo_gains", "wing_inertia"]
+
+#: Paper global (X right, Y forward, Z up) -> MuJoCo world / thorax axes
+#: (x forward, y left, z up): X -> -y, Y -> +x, Z -> +z.
+M_MAP = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+# --------------------------------------------------------------------------
+# Morphology
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class Morphology:
+    """Everything the generator needs to build one insect (SI units, radians).
+
+    Validated on construction (:class:`~mjflap.errors.InputError` naming the
+    field and the value received).
+
+    Parameters
+    ----------
+    name : str
+        Identifier of the insect (the MJCF model name and default class).
+    body_mass : float
+        Mass of the body without wings [kg] (the thorax body).
+    wing_mass : float
+        Mass of ONE wing (fore- and hindwing moving together) [kg].
+    planform : Planform
+        Strip description of one wing, wing frame (eq 2.1;
+        :mod:`mjflap.core.wing`).
+    wing_thickness : float
+        Plate thickness used for the inertia's out-of-plane term and the
+        visual mesh [m].
+    body_length : float
+        Length of the prolate-ellipsoid body (inertia, geoms) [m].
+    body_diameter : float
+        Diameter of the prolate-ellipsoid body [m].
+    pivot : tuple of float, shape (3,)
+        Right wing pivot relative to the centre of mass in the body-axis frame
+        (x toward the head, y left, z dorsal) [m]; needs y < 0. The left pivot
+        mirrors it.
+    stroke_plane_angle : float
+        theta_sp of eq 2.1 at the hover attitude [rad], in (-pi/2, pi/2).
+    body_angle : float
+        Hover body pitch, long axis above the horizontal, nose-up [rad], in
+        (-pi/2, pi/2).
+    hover_kinematics : WingKinematics
+        Kinematics whose t = 0 state fills the ``hover`` keyframe.
+    hover_height : float, default 0.1
+        Keyframe height of the centre of mass above the floor [m].
+    timestep : float, default 1e-4
+        Simulation step [s]; at least 50 steps per wingbeat.
+    servo_frequency : float, default 1000.0
+        Natural frequency of the joint servos [Hz]; the gains are
+        ``kp = I w^2`` and ``kv = 2 zeta I w`` with I the wing's moment of
+        inertia about each hinge axis at rest (:func:`servo_gains`).
+    servo_damping_ratio : float, default 1.0
+        Damping ratio zeta of the servos [-].
+    joint_armature : float, default 0.0
+        Armature of each hinge [kg m^2] (0 keeps the reaction on the body
+        exact).
+    joint_damping : float, default 0.0
+        Viscous damping of each hinge [N m s/rad].
+    """
+
+    name: str
+    body_mass: float
+    wing_mass: float
+    planform: Planform = field(repr=False)
+    wing_thickness: float
+    body_length: float
+    body_diameter: float
+    pivot: tuple[float, float, float]
+    stroke_plane_angle: float
+    body_angle: float
+    hover_kinematics: WingKinematics = field(repr=False)
+    hover_height: float = 0.1
+    timestep: float = 1e-4
+    servo_frequency: float = 1000.0
+    servo_damping_ratio: float = 1.0
+    joint_armature: float = 0.0
+    joint_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", self.name):
+            raise InputError(f"Morphology.name must be an identifier, got {self.name!r}")
+        positive = ("body_mass", "wing_mass", "wing_thickness", "body_length", "body_diameter",
+                    "timestep", "servo_frequency", "servo_damping_ratio")
+        for key in positive:
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InputError(f"Morphology.{key} must be a finite number > 0, got {value!r}")
+        for key in ("joint_armature", "joint_damping", "hover_height"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value >= 0):
+                raise InputError(f"Morphology.{key} must be finite and >= 0, got {value!r}")
+        for key in ("stroke_plane_angle", "body_angle"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and abs(value) < math.pi / 2):
+                raise InputError(f"Morphology.{key} must be an angle in (-pi/2, pi/2) rad, "
+                                 f"got {value!r} (degrees? use math.radians)")
+        pivot = tuple(float(v) for v in self.pivot)
+        if len(pivot) != 3 or not all(math.isfinite(v) for v in pivot):
+            raise InputError(f"Morphology.pivot must be 3 finite numbers, got {self.pivot!r}")
+        if pivot[1] >= 0:
+            raise InputError(f"Morphology.pivot is the RIGHT pivot and needs y < 0 "
+                             f"(MuJoCo y points left), got {self.pivot!r}")
+        object.__setattr__(self, "pivot", pivot)
+        if not isinstance(self.planform, Planform):
+            raise InputError(f"Morphology.planform must be a Planform, got {type(self.planform)}")
+        if not isinstance(self.hover_kinematics, WingKinematics):
+            raise InputError("Morphology.hover_kinematics must be a WingKinematics, "
+                             f"got {type(self.hover_kinematics)}")
+        if self.timestep * self.hover_kinematics.frequency > 0.02:
+            raise InputError(f"Morphology.timestep {self.timestep!r} s gives fewer than 50 steps "
+                             "per wingbeat")
+
+    @property
+    def total_mass(self) -> float:
+        """Body plus two wings [kg]."""
+        return self.body_mass + 2.0 * self.wing_mass
+
+    def with_(self, **changes) -> Morphology:
+        """A copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value (units as in the class parameters).
+
+        Returns
+        -------
+        Morphology
+            The changed copy.
+        """
+        return replace(self, **changes)
+
+
+# --------------------------------------------------------------------------
+# Presets
+# --------------------------------------------------------------------------
+
+#: Manduca sexta body mass 1.579 g (Willmott & Ellington 1997a; the mass used
+#: by Nakata et al. 2015, section 4) [kg].
+HAWKMOTH_BODY_MASS = PAPER_MOTH_MASS
+#: Mass of one wing pair (fore + hindwing of one side) as a fraction of body
+#: mass. APPROXIMATE: the wings of Manduca make up a few per cent of body mass
+#: (Willmott & Ellington 1997b, morphology); the exact table value could not be
+#: checked here, so 2.5 % per side (5 % for all four wings) is used.
+HAWKMOTH_WING_MASS_FRACTION = 0.025
+#: Body length of an adult Manduca sexta, ~45 mm (approximate, adult moths
+#: measure 40-50 mm); body diameter ~11 mm (approximate, thorax width) [m].
+HAWKMOTH_BODY_LENGTH = 45e-3
+HAWKMOTH_BODY_DIAMETER = 11e-3
+#: Wing pivot relative to the centre of mass in the body-axis frame: 6 mm toward
+#: the head, 4.5 mm lateral (about half the thorax width) and 3 mm dorsal.
+#: Modelling estimate (pivots slightly above and forward of the centre of mass).
+HAWKMOTH_PIVOT = (6e-3, -4.5e-3, 3e-3)
+#: Hover body angle 39 deg nose-up (Willmott & Ellington 1997a report body
+#: angles near 40 deg at hover; value as stated in the brief, approximate).
+HAWKMOTH_BODY_ANGLE = math.radians(39.0)
+#: Wing membrane thickness for the inertia's out-of-plane term and visuals
+#: (~0.1 mm, order of magnitude of a lepidopteran wing membrane; it changes the
+#: wing inertia by < 1e-5 relative).
+HAWKMOTH_WING_THICKNESS = 0.1e-3
+
+
+def hawkmoth_morphology() -> Morphology:
+    """The hovering hawkmoth (*Manduca sexta*) of Nakata et al. (2015).
+
+    Body mass 1.579 g (section 4), the hawkmoth planform and the Table 1 hover
+    kinematics (:func:`mjflap.core.kinematics.hover_kinematics`, stroke plane
+    -15 deg), the other numbers from the ``HAWKMOTH_*`` constants of this
+    module (each with its source).
+
+    Returns
+    -------
+    Morphology
+        The preset behind the packaged ``models/hawkmoth.xml``.
+    """
+    kin = hover_kinematics()
+    return Morphology(
+        name="hawkmoth",
+        body_mass=HAWKMOTH_BODY_MASS,
+        wing_mass=HAWKMOTH_WING_MASS_FRACTION * HAWKMOTH_BODY_MASS,
+        planform=hawkmoth_planform(),
+        wing_thickness=HAWKMOTH_WING_THICKNESS,
+        body_length=HAWKMOTH_BODY_LENGTH,
+        body_diameter=HAWKMOTH_BODY_DIAMETER,
+        pivot=HAWKMOTH_PIVOT,
+        stroke_plane_angle=kin.stroke_plane_angle,  # -15 deg, kinematics.HAWKMOTH_HOVER
+        body_angle=HAWKMOTH_BODY_ANGLE,
+        hover_kinematics=kin,
+    )
+
+
+#: Bumblebee (Bombus terrestris) numbers, ILLUSTRATIVE: wing length 13.2 mm and
+#: body mass 175 mg are commonly used Bombus values (Dudley & Ellington 1990);
+#: mean chord 4.0 mm follows from an aspect ratio 4R^2/S ~ 6.6; r1 = 0.50,
+#: r2 = 0.55 are typical Ellington (1984) moments for bees; one wing 0.3 % of
+#: body mass; hover body angle 57 deg and a horizontal stroke plane as in
+#: Dudley & Ellington (1990). Flapping frequency 150 Hz.
+BUMBLEBEE = {
+    "wing_length": 13.2e-3, "mean_chord": 4.0e-3, "r1": 0.50, "r2": 0.55,
+    "body_mass": 175e-6, "wing_mass_fraction": 0.003, "body_length": 20e-3,
+    "body_diameter": 8e-3, "pivot": (2e-3, -2.5e-3, 1.5e-3),
+    "body_angle": math.radians(57.0), "frequency": 150.0,
+}
+
+
+def bumblebee_morphology() -> Morphology:
+    """An illustrative bumblebee (R = 13.2 mm, 150 Hz).
+
+    A 100-strip beta-distribution planform (Ellington 1984 moments r1, r2) of
+    the :data:`BUMBLEBEE` wing, the hawkmoth hover waveform at the bee's
+    frequency on a horizontal stroke plane; see :data:`BUMBLEBEE` for the
+    (illustrative) sources. It shows that any Morphology builds; it is not
+    committed as a model file.
+
+    Returns
+    -------
+    Morphology
+        The bumblebee preset (timestep 20 us, 5 kHz servos).
+    """
+    b = BUMBLEBEE
+    strips = 100
+    edges = np.linspace(0.0, 1.0, strips + 1)
+    r_hat = 0.5 * (edges[1:] + edges[:-1])
+    c = b["mean_chord"] * beta_chord(r_hat, b["r1"], b["r2"])
+    c *= b["mean_chord"] / (np.sum(c) / strips)
+    planform = Planform(r=r_hat * b["wing_length"], dr=np.diff(edges) * b["wing_length"],
+                        x_le=0.25 * c, x_te=-0.75 * c, name="bumblebee",
+                        source="illustrative, see mjflap.sim.morphology.BUMBLEBEE")
+    # same waveform, bee frequency and plane
+    kin = hover_kinematics(replace(HAWKMOTH_HOVER, frequency=b["frequency"],
+                                   stroke_plane_angle=0.0), name="bumblebee-hover")
+    return Morphology(
+        name="bumblebee",
+        body_mass=b["body_mass"],
+        wing_mass=b["wing_mass_fraction"] * b["body_mass"],
+        planform=planform,
+        wing_thickness=20e-6,
+        body_length=b["body_length"],
+        body_diameter=b["body_diameter"],
+        pivot=b["pivot"],
+        stroke_plane_angle=0.0,
+        body_angle=b["body_angle"],
+        hover_kinematics=kin,
+        hover_height=0.05,
+        timestep=2e-5,
+        servo_frequency=5000.0,
+    )
+
+
+# --------------------------------------------------------------------------
+# Mass properties
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class WingInertia:
+    """Mass properties of a thin uniform plate of the planform, wing frame (eq 2.1).
+
+    Parameters
+    ----------
+    mass : float
+        Wing mass [kg].
+    com : ndarray, shape (3,)
+        Centre of mass, wing frame, relative to the pivot [m].
+    inertia_com : ndarray, shape (3, 3)
+        Inertia about the centre of mass, wing axes [kg m^2].
+    inertia_pivot : ndarray, shape (3, 3)
+        Inertia about the pivot, wing axes [kg m^2].
+    """
+
+    mass: float
+    com: np.ndarray
+    inertia_com: np.ndarray
+    inertia_pivot: np.ndarray
+
+
+def wing_inertia(planform: Planform, mass: float, thickness: float) -> WingInertia:
+    """Mass properties of a flat wing of uniform areal density ``mass / area``.
+
+    Exact per strip (a strip is a rectangle x in [x_te, x_le], z in
+    [r - dr/2, r + dr/2] of the wing frame); the plate thickness adds
+    ``m t^2 / 12`` to the two in-plane axes so that the inertia is strictly
+    physical.
+
+    Parameters
+    ----------
+    planform : Planform
+        Strips of one wing, wing frame (eq 2.1) [m].
+    mass : float
+        Wing mass [kg].
+    thickness : float
+        Plate thickness [m] (0 for the ideal plate).
+
+    Returns
+    -------
+    WingInertia
+        Centre of mass and inertia about it and about the pivot, wing frame.
+    """
+    sigma = mass / planform.area
+    r, dr, le, te = planform.r, planform.dr, planform.x_le, planform.x_te
+    c = le - te
+    sxx = sigma * np.sum(dr * (le**3 - te**3) / 3.0)  # int x^2 dm
+    szz = sigma * np.sum(c * (r**2 * dr + dr**3 / 12.0))  # int z^2 dm
+    sxz = sigma * np.sum(r * dr * (le**2 - te**2) / 2.0)  # int x z dm
+    com = np.array([sigma * np.sum(dr * (le**2 - te**2) / 2.0), 0.0,
+                    sigma * np.sum(c * dr * r)]) / mass
+    syy = mass * thickness**2 / 12.0
+    second = np.array([[sxx, 0.0, sxz], [0.0, syy, 0.0], [sxz, 0.0, szz]])
+    pivot = np.trace(second) * np.eye(3) - second
+    shift = mass * (com @ com * np.eye(3) - np.outer(com, com))
+    return WingInertia(mass=mass, com=com, inertia_com=pivot - shift, inertia_pivot=pivot)
+
+
+def body_inertia(morph: Morphology) -> np.ndarray:
+    """Principal inertia of the body: a uniform prolate ellipsoid.
+
+    Parameters
+    ----------
+    morph : Morphology
+        Its ``body_mass`` [kg], ``body_length`` and ``body_diameter`` [m].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        Moments about the long axis, the lateral and the dorsal axis of the
+        body-axis frame [kg m^2].
+    """
+    a, b = morph.body_length / 2, morph.body_diameter / 2
+    m = morph.body_mass
+    return np.array([2 * b * b, a * a + b * b, a * a + b * b]) * m / 5.0
+
+
+def servo_gains(morph: Morphology) -> dict[str, tuple[float, float]]:
+    """Position and velocity gains of the wing servos, per joint kind.
+
+    ``kp = I w^2``, ``kv = 2 zeta I w`` with ``w = 2 pi servo_frequency`` and
+    I the wing's moment of inertia about the hinge axis at rest (stroke: y,
+    deviation: x, pitch: z of the wing frame) plus the joint armature.
+
+    Parameters
+    ----------
+    morph : Morphology
+        The insect (wing planform, mass, thickness; servo settings).
+
+    Returns
+    -------
+    dict of str to (float, float)
+        ``stroke``, ``deviation``, ``pitch`` -> (kp [N m/rad], kv [N m s/rad]).
+    """
+    inertia = wing_inertia(morph.planform, morph.wing_mass, morph.wing_thickness)
+    w = 2.0 * math.pi * morph.servo_frequency
+    axes = {"stroke": 1, "deviation": 0, "pitch": 2}
+    gains = {}
+    for kind, k in axes.items():
+        i_axis = inertia.inertia_pivot[k, k] + morph.joint_armature
+        gains[kind] = (i_axis * w * w, 2.0 * morph.servo_damping_ratio * i_axis * w)
+    return gains
+
+
+def parallel_axis(mass: float, d: np.ndarray) -> np.ndarray:
+    """Parallel-axis (Steiner) term ``m (|d|^2 I - d d^T)``.
+
+    Parameters
+    ----------
+    mass : float
+        Point mass [kg].
+    d : ndarray, shape (..., 3)
+        Offset of the mass from the new reference point [m], any frame.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        Inertia added about the reference point, same frame [kg m^2].
+    """
+    d = np.asarray(d)
+    dd = np.einsum("...i,...i->...", d, d)
+    return mass * (dd[..., None, None] * np.eye(3) - d[..., :, None] * d[..., None, :])
+
+
+# --------------------------------------------------------------------------
+# Geometry of the insect in the body frame B (the averaged trim's)
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class BodyGeometry:
+    """Mass and pivot geometry in the body frame B (paper axes: X right, Y forward, Z up).
+
+    What the wingbeat-averaged trim (:mod:`mjflap.flight.trim`) needs of the
+    insect, from a :class:`Morphology` (:func:`body_geometry`) or read off a
+    MuJoCo model (:func:`mjflap.sim.model.geometry_from_model`).
+
+    Parameters
+    ----------
+    pivot_right : ndarray, shape (3,)
+        Right pivot relative to the body centre of mass, B [m]; the left pivot
+        is ``PAPER_MIRROR @ pivot_right``.
+    body_mass : float
+        Body mass without wings [kg].
+    wing_mass : float
+        Mass of one wing [kg].
+    wing_com : ndarray, shape (3,)
+        Wing centre of mass, wing frame (eq 2.1) [m].
+    wing_inertia_com : ndarray, shape (3, 3)
+        Wing inertia about its centre of mass, wing axes [kg m^2].
+    body_inertia : ndarray, shape (3, 3)
+        Body inertia about its centre of mass, B [kg m^2].
+    wing_length : float
+        Wing length R (outer edge of the last strip) [m].
+    gravity : float, default GRAVITY
+        Gravitational acceleration [m/s^2] (the model's ``|opt.gravity|``).
+    stroke_plane_angle : float or None, default None
+        The model's stroke-plane angle theta_sp [rad] (None: keep the base
+        parameters'); the trim uses it unless ``stroke_plane_angle`` is an
+        unknown or a given value.
+    source : str, default ""
+        Where the numbers come from (a morphology name or a model file).
+    """
+
+    pivot_right: np.ndarray
+    body_mass: float
+    wing_mass: float
+    wing_com: np.ndarray
+    wing_inertia_com: np.ndarray
+    body_inertia: np.ndarray
+    wing_length: float
+    gravity: float = GRAVITY
+    stroke_plane_angle: float | None = None
+    source: str = ""
+
+    @property
+    def total_mass(self) -> float:
+        """Body plus two wings [kg]."""
+        return self.body_mass + 2.0 * self.wing_mass
+
+    @property
+    def pivot_left(self) -> np.ndarray:
+        """Left pivot, the mirror image (X -> -X) of the right one, B [m], (3,)."""
+        return PAPER_MIRROR @ self.pivot_right
+
+
+def body_geometry(morph: Morphology) -> BodyGeometry:
+    """Pivot, masses and inertias of ``morph`` expressed in the body frame B.
+
+    The pivot (body-axis frame, MuJoCo axes) is turned into the level thorax
+    frame (``R_y(-body_angle)``) and mapped to paper axes (``M_MAP^T``); the
+    body's principal inertia (:func:`body_inertia`) likewise.
+
+    Parameters
+    ----------
+    morph : Morphology
+        The insect.
+
+    Returns
+    -------
+    BodyGeometry
+        Its geometry in B (source ``morphology '<name>'``).
+    """
+    axis_rot = rot_y(-morph.body_angle)  # body-axis frame -> level thorax (MuJoCo axes)
+    to_b = M_MAP.T  # MuJoCo thorax axes -> paper axes
+    pivot = to_b @ axis_rot @ np.asarray(morph.pivot, float)
+    wi = wing_inertia(morph.planform, morph.wing_mass, morph.wing_thickness)
+    principal = np.diag(body_inertia(morph))  # long axis, lateral, dorsal
+    rot = to_b @ axis_rot
+    return BodyGeometry(pivot_right=pivot, body_mass=morph.body_mass,
+                        wing_mass=morph.wing_mass, wing_com=wi.com,
+                        wing_inertia_com=wi.inertia_com,
+                        body_inertia=rot @ principal @ rot.T,
+                        wing_length=float(morph.planform.r[-1] + 0.5 * morph.planform.dr[-1]),
+                        stroke_plane_angle=float(morph.stroke_plane_angle),
+                        source=f"morphology {morph.name!r}")
