@@ -131,18 +131,9 @@ def plot_forces(t: np.ndarray, res, path: str, title: str) -> None:
 # --- trim/stability/optimize ---
 def _trim_values(pairs: Sequence[str] | None) -> dict[str, float]:
     """``NAME=VALUE`` pairs of ``--set`` (SI units: rad, Hz)."""
-    from mjflap.errors import InputError
+    from mjflap.flight.trim import parse_assignments
 
-    out = {}
-    for pair in pairs or ():
-        name, sep, value = pair.partition("=")
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            sep = ""
-        if not sep:
-            raise InputError(f"--set expects NAME=VALUE (SI units), got {pair!r}")
-    return out
+    return parse_assignments(pairs or (), "--set expects NAME=VALUE (SI units)")
 
 
 def _trim_model(args: argparse.Namespace):
@@ -212,7 +203,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
         stability.require_free_model(model)  # before anything runs
     tr = _run_trim(args, geometry, cs)
     res = stability.averaged_stability(cs, trim_result=tr)
-    if not args.no_floquet:  # periodic trim + Floquet analysis in MuJoCo (mjflap.flight.periodic)
+    if not args.no_floquet:  # periodic trim + Floquet analysis in MuJoCo (flight.orbit, .floquet)
         res = stability.with_floquet(res, cs, model)
         # verification flight from the orbit, logged with --log (flight log block)
         res = stability.verification_flight(res, args.wingbeats,
@@ -246,6 +237,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
+    from mjflap.core.kinematics import TABLE2
     from mjflap.flight import optimize
 
     cs = _hawkmoth_coefficients(args.aero)
@@ -263,7 +255,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
               f"{res.performance.weight_support:.6f}, horizontal "
               f"{res.performance.horizontal_ratio:+.2e}")
         for k, v in res.parameters.items():
-            print(f"  {k:5s} {v:+.4f}   (Table 2 {optimize.TABLE2[k]:+.4f})")
+            print(f"  {k:5s} {v:+.4f}   (Table 2 {TABLE2[k]:+.4f})")
     return 0 if res.success else 1
 
 
@@ -428,7 +420,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     from mjflap.sim.simulation import load_simulation
 
     orbit = None
-    if args.from_trim:  # release from the periodic hover orbit (mjflap.flight.periodic)
+    if args.from_trim:  # release from the periodic hover orbit (mjflap.flight.orbit)
         orbit, sim, delta = _trimmed_simulation(args)
     elif args.perturb or args.perturb_plot:
         from mjflap.errors import InputError
@@ -493,39 +485,39 @@ def cmd_fly(args: argparse.Namespace) -> int:
 def _trimmed_simulation(args: argparse.Namespace):
     """(orbit, simulation on the orbit plus --perturb, perturbation vector)."""
     from mjflap.errors import InputError
-    from mjflap.flight import periodic
+    from mjflap.flight.body_state import free_root, parse_perturbation, perturbation_vector
+    from mjflap.flight.orbit import periodic_trim
+    from mjflap.flight.trim import trim
     from mjflap.sim.model import load_model
 
     if args.fixed_body:
         raise InputError("--from-trim flies the free body; drop --fixed-body")
     if any(args.wind):
         raise InputError("--from-trim: the periodic trim is for still air; drop --wind")
-    from mjflap.flight import trim
-
-    delta = periodic.parse_perturbation(args.perturb or "")
+    delta = parse_perturbation(args.perturb or "")
     model, geometry, cs = _trim_model(args)  # the averaged trim of the model's morphology
     model = load_model() if model is None else model
-    periodic._root(model, "--from-trim")  # a model without the free joint: say so first
-    averaged = trim.trim(cs, geometry=geometry)
-    orbit = periodic.periodic_trim(cs, model, averaged=averaged)
+    free_root(model, "--from-trim")  # a model without the free joint: say so first
+    averaged = trim(cs, geometry=geometry)
+    orbit = periodic_trim(cs, model, averaged=averaged)
     if not orbit.converged:
         raise InputError(f"--from-trim: periodic trim did not converge ({orbit.reason})")
-    return orbit, orbit.simulation(delta), periodic._perturbation_vector(delta)
+    return orbit, orbit.simulation(delta), perturbation_vector(delta)
 
 
 def _report_from_trim(args, out: dict, orbit, sim, traj, delta) -> None:
-    from mjflap.flight import periodic
+    from mjflap.flight import floquet
 
-    flight = periodic.flight_from_trajectory(orbit, sim, traj, delta)
+    flight = floquet.flight_from_trajectory(orbit, sim, traj, delta)
     out["from_trim"] = {"periodic_trim": orbit.to_dict(), **flight.to_dict()}
     if args.perturb_plot:
-        fl = periodic.floquet(orbit)
+        fl = floquet.floquet(orbit)
         pred = fl.predict(flight.deviation[0], len(flight.states) - 1)
         out["from_trim"]["floquet_predicted_norm_per_wingbeat"] = np.linalg.norm(
             pred * flight.scale, axis=1).tolist()
         out["from_trim"]["floquet_multipliers"] = [[float(m.real), float(m.imag)]
                                                    for m in fl.multipliers]
-        periodic.plot_perturbation(flight, fl, args.perturb_plot,
+        floquet.plot_perturbation(flight, fl, args.perturb_plot,
                                    f"perturbation {args.perturb or '(none)'} from the "
                                    "periodic hover orbit")
         out["perturb_plot"] = args.perturb_plot

@@ -11,7 +11,7 @@ import time
 from mjflap.constants import AIR_DENSITY
 from mjflap.core import coefficients
 from mjflap.core.wing import hawkmoth_planform
-from mjflap.flight import periodic, stability, trim
+from mjflap.flight import floquet, orbit, stability, trim
 from mjflap.sim.morphology import hawkmoth_morphology
 
 
@@ -39,14 +39,14 @@ def main() -> None:
 def bench_periodic(cs, averaged) -> None:
     """Periodic trim (shooting in MuJoCo) + Floquet analysis, from the averaged trim."""
     t0 = time.perf_counter()
-    orbit = periodic.periodic_trim(cs, averaged=averaged)
+    po = orbit.periodic_trim(cs, averaged=averaged)
     t1 = time.perf_counter()
-    fl = periodic.floquet(orbit)
+    fl = floquet.floquet(po)
     t2 = time.perf_counter()
-    worst = max(abs(v) / periodic.TOLERANCES[k] for k, v in orbit.residuals.items())
-    print(f"{cs.name:12s} periodic trim: {t1 - t0:.3f} s ({orbit.iterations} Newton "
-          f"iterations, {orbit.beats_simulated} wingbeats simulated, converged "
-          f"{orbit.converged}, worst residual/tolerance {worst:.2e}); Floquet: {t2 - t1:.3f} s "
+    worst = max(abs(v) / orbit.TOLERANCES[k] for k, v in po.residuals.items())
+    print(f"{cs.name:12s} periodic trim: {t1 - t0:.3f} s ({po.iterations} Newton "
+          f"iterations, {po.beats_simulated} wingbeats simulated, converged "
+          f"{po.converged}, worst residual/tolerance {worst:.2e}); Floquet: {t2 - t1:.3f} s "
           f"({fl.beats_simulated} wingbeats); total {t2 - t0:.3f} s (target <= 60 s)")
     print(f"{'':12s} multipliers |mu|: "
           + ", ".join(f"{abs(m):.4f}" for m in fl.multipliers))

@@ -1,4 +1,5 @@
-"""Periodic-orbit trim in MuJoCo and Floquet analysis (mjflap.flight.periodic)."""
+"""Periodic-orbit trim in MuJoCo and Floquet analysis (mjflap.flight.orbit,
+mjflap.flight.floquet, mjflap.flight.body_state)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from mjflap.cli import main
 from mjflap.core import coefficients
 from mjflap.core.wing import hawkmoth_planform
 from mjflap.errors import InputError
-from mjflap.flight import periodic, stability, trim
+from mjflap.flight import body_state, floquet, stability, trim
+from mjflap.flight.orbit import TOLERANCES, UNKNOWNS, periodic_trim
 from mjflap.sim.simulation import held_model
 
 
@@ -28,12 +30,12 @@ def averaged(coeffs):
 
 @pytest.fixture(scope="module")
 def orbit(coeffs, averaged):
-    return periodic.periodic_trim(coeffs, averaged=averaged)
+    return periodic_trim(coeffs, averaged=averaged)
 
 
 @pytest.fixture(scope="module")
 def floq(orbit):
-    return periodic.floquet(orbit)
+    return floquet.floquet(orbit)
 
 
 def test_state_round_trip(orbit):
@@ -43,8 +45,8 @@ def test_state_round_trip(orbit):
 
     data = mujoco.MjData(orbit.model)
     x = np.array([0.1, -0.05, 2.0, 0.3, 0.02, 0.5, -0.7, 0.1])
-    periodic._set_state(data, x, np.array([0.01, 0.02, 0.1]), 0.4, 0, 0)
-    back, pos, psi = periodic.state_of(data.qpos, data.qvel)
+    body_state.set_body_state(data, x, np.array([0.01, 0.02, 0.1]), 0.4, 0, 0)
+    back, pos, psi = body_state.state_of(data.qpos, data.qvel)
     np.testing.assert_allclose(back, x, atol=1e-14)
     np.testing.assert_allclose(pos, [0.01, 0.02, 0.1])
     assert psi == pytest.approx(0.4, abs=1e-14)
@@ -52,7 +54,7 @@ def test_state_round_trip(orbit):
 
 def test_periodic_trim_converges(orbit, averaged):
     assert orbit.converged, orbit.reason
-    for k, tol in periodic.TOLERANCES.items():
+    for k, tol in TOLERANCES.items():
         assert abs(orbit.residuals[k]) <= tol, (k, orbit.residuals[k])
     # lateral states stay zero by left/right symmetry
     assert orbit.lateral_residual < 1e-12
@@ -67,14 +69,14 @@ def test_periodic_trim_converges(orbit, averaged):
     assert orbit.mean_stroke == pytest.approx(-0.03847, abs=2e-4)
     assert orbit.start.body[3] == pytest.approx(0.25663, abs=2e-4)  # theta0 [rad]
     d = orbit.to_dict()
-    assert d["converged"] and set(d["unknowns"]) == set(periodic.UNKNOWNS)
+    assert d["converged"] and set(d["unknowns"]) == set(UNKNOWNS)
     json.dumps(d)
 
 
 def test_twenty_wingbeats_bounded_drift(orbit):
     """Flying 20 wingbeats from the orbit: hover is unstable, but from the
     converged orbit the drift stays far below a micrometre / microradian."""
-    f = periodic.fly(orbit, 20)
+    f = floquet.fly(orbit, 20)
     assert len(f.states) == 21
     assert np.max(f.position_drift) < 1e-6
     assert np.max(np.abs(f.deviation[:, 3])) < 1e-6  # pitch [rad]
@@ -86,10 +88,10 @@ def test_monodromy_predicts_nonlinear_simulation(orbit, floq):
     """Independent check: a small perturbation flown in the full simulation for
     3 wingbeats follows M^k delta0 (both longitudinal and lateral parts)."""
     delta = {"u": 2e-4, "q": 5e-3, "v": -2e-4, "phi": 1e-4}
-    pert = periodic.fly(orbit, 3, delta)
-    base = periodic.fly(orbit, 3)
+    pert = floquet.fly(orbit, 3, delta)
+    base = floquet.fly(orbit, 3)
     sim_dev = (pert.states - base.states) * orbit.scale
-    pred = floq.predict(periodic._perturbation_vector(delta), 3) * orbit.scale
+    pred = floq.predict(body_state.perturbation_vector(delta), 3) * orbit.scale
     for k in (1, 2, 3):
         err = np.linalg.norm(sim_dev[k] - pred[k]) / np.linalg.norm(sim_dev[k])
         assert err < 0.01, (k, err)
@@ -111,7 +113,7 @@ def test_floquet_vs_averaged_reported(coeffs, averaged, floq):
     block differs qualitatively (Floquet: a divergence, |mu| ~ 1.43; averaged:
     stable), cf. Wu & Sun 2012 on cycle averaging for hawkmoths."""
     st = stability.averaged_stability(coeffs, trim_result=averaged)
-    cmp = periodic.compare(floq, st)
+    cmp = floquet.compare(floq, st)
     assert len(cmp["longitudinal"]) == 4 and len(cmp["lateral"]) == 4
     top = cmp["longitudinal"][0]
     assert not top["stable_averaged"] and not top["stable_floquet"]
@@ -130,32 +132,32 @@ def test_floquet_vs_averaged_reported(coeffs, averaged, floq):
 
 def test_held_model_is_refused(coeffs, averaged, orbit):
     with pytest.raises(InputError, match="free joint|'root'"):
-        periodic.periodic_trim(coeffs, held_model(), averaged=averaged)
+        periodic_trim(coeffs, held_model(), averaged=averaged)
     with pytest.raises(InputError, match="PeriodicTrim"):
-        periodic.floquet(held_model())
+        floquet.floquet(held_model())
     import dataclasses
 
     held = dataclasses.replace(orbit, model=held_model())
     with pytest.raises(InputError, match="'root'"):
-        periodic.floquet(held)
+        floquet.floquet(held)
 
 
 def test_non_convergence_is_bounded_and_explained(coeffs, averaged):
-    res = periodic.periodic_trim(coeffs, averaged=averaged, max_iterations=1, max_passes=1)
+    res = periodic_trim(coeffs, averaged=averaged, max_iterations=1, max_passes=1)
     assert not res.converged
     assert "max_iterations=1" in res.reason
     with pytest.raises(InputError, match="did not converge"):
-        periodic.floquet(res)
+        floquet.floquet(res)
     with pytest.raises(InputError, match="max_iterations"):
-        periodic.periodic_trim(coeffs, averaged=averaged, max_iterations=0)
+        periodic_trim(coeffs, averaged=averaged, max_iterations=0)
 
 
 def test_parse_perturbation():
-    assert periodic.parse_perturbation("u=0.01, q=0.5") == {"u": 0.01, "q": 0.5}
+    assert body_state.parse_perturbation("u=0.01, q=0.5") == {"u": 0.01, "q": 0.5}
     with pytest.raises(InputError, match="valid: u, w, q, theta"):
-        periodic.parse_perturbation("x=1")
+        body_state.parse_perturbation("x=1")
     with pytest.raises(InputError, match="STATE=VALUE"):
-        periodic.parse_perturbation("u")
+        body_state.parse_perturbation("u")
 
 
 def test_cli_fly_from_trim(tmp_path, capsys):

@@ -7,10 +7,11 @@ the body's translational velocity V and angular velocity Omega; with the body
 as one rigid body (wings' mass lumped in, wingbeat-mean inertia) they give the
 longitudinal and lateral state matrices, eigenvalues and modes.
 
-Part 2: the Floquet analysis of the time-periodic MuJoCo model lives in the
-simulation layer (:mod:`mjflap.flight.periodic`); :func:`with_floquet` (marked section
-at the end of this module) fills :attr:`StabilityResult.floquet`, otherwise
-:meth:`StabilityResult.to_dict` reports ``"floquet": null``.
+Part 2: the Floquet analysis of the time-periodic MuJoCo model lives in
+:mod:`mjflap.flight.orbit` (periodic orbit) and :mod:`mjflap.flight.floquet`;
+:func:`with_floquet` (marked section at the end of this module) fills
+:attr:`StabilityResult.floquet`, otherwise :meth:`StabilityResult.to_dict`
+reports ``"floquet": null``.
 
 Axes (stability axes S): body-fixed, coinciding at trim with the world axes of
 :mod:`mjflap.flight.trim` (paper axes: X lateral right, Y forward, Z up). Body motion:
@@ -312,7 +313,7 @@ class StabilityResult:
     reference_speed: float
     reference_time: float
     floquet: dict | None = None
-    #: the MuJoCo periodic orbit (:class:`mjflap.flight.periodic.PeriodicTrim`) behind
+    #: the MuJoCo periodic orbit (:class:`mjflap.flight.orbit.PeriodicTrim`) behind
     #: ``floquet`` (None without it)
     orbit: object | None = field(default=None, repr=False, compare=False)
 
@@ -401,7 +402,7 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
 
 
 # --------------------------------------------------------------------------
-# Floquet analysis of the MuJoCo model (mjflap.flight.periodic): the time-periodic
+# Floquet analysis of the MuJoCo model (mjflap.flight.orbit, .floquet): the time-periodic
 # MuJoCo dynamics linearised about the periodic hover orbit (monodromy matrix
 # over one wingbeat); fills StabilityResult.floquet (``mjflap stability --json``
 # prints it under "floquet", with the comparison against the averaged model).
@@ -411,7 +412,7 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
 def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
                  relative_step: float = 1e-4) -> StabilityResult:
     """``result`` with ``floquet`` filled: periodic trim of the MuJoCo model
-    (:func:`mjflap.flight.periodic.periodic_trim`, started from ``result.trim``) and its
+    (:func:`mjflap.flight.orbit.periodic_trim`, started from ``result.trim``) and its
     Floquet multipliers, exponents and modes compared with the averaged
     eigenvalues. ``model``: free-flying MuJoCo model (default the packaged
     hawkmoth; it must match the morphology of the averaged trim). Raises
@@ -419,12 +420,13 @@ def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
     periodic trim (the message says why)."""
     from dataclasses import replace
 
-    from mjflap.flight import periodic  # MuJoCo: imported only here
+    from mjflap.flight.floquet import floquet  # MuJoCo: imported only here
+    from mjflap.flight.orbit import periodic_trim
 
-    orbit = periodic.periodic_trim(coeffs, model, averaged=result.trim)
+    orbit = periodic_trim(coeffs, model, averaged=result.trim)
     if not orbit.converged:
         raise InputError(f"stability: periodic trim in MuJoCo did not converge ({orbit.reason})")
-    fl = periodic.floquet(orbit, relative_step=relative_step)
+    fl = floquet(orbit, relative_step=relative_step)
     return replace(result, orbit=orbit, floquet={"periodic_trim": orbit.to_dict(),
                                                  **fl.to_dict(averaged=result)})
 
@@ -432,10 +434,10 @@ def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
 def require_free_model(model, what: str = "stability") -> None:
     """Raise a clear :class:`InputError` (before anything is simulated) unless
     ``model`` has the free joint the periodic trim and Floquet analysis need."""
-    from mjflap.flight import periodic
+    from mjflap.flight.body_state import free_root
 
     try:
-        periodic._root(model, what)
+        free_root(model, what)
     except InputError as exc:
         raise InputError(f"{exc}; --no-floquet gives the averaged model alone") from None
 
@@ -444,14 +446,14 @@ def verification_flight(result: StabilityResult, wingbeats: int = 5, attach=None
                         ) -> StabilityResult:
     """``result`` with ``floquet["verification_flight"]``: ``wingbeats`` wingbeats
     flown in MuJoCo from the periodic orbit (no perturbation), the deviation
-    from the orbit per wingbeat (:class:`mjflap.flight.periodic.Flight`).
+    from the orbit per wingbeat (:class:`mjflap.flight.floquet.Flight`).
 
     attach: optional callable ``attach(sim)`` returning a context manager
     entered around the run (the CLI's ``--log`` flight log)."""
     import contextlib
     from dataclasses import replace
 
-    from mjflap.flight import periodic
+    from mjflap.flight.floquet import flight_from_trajectory
 
     if result.orbit is None or result.floquet is None:
         raise InputError("stability: the verification flight needs the periodic orbit "
@@ -462,6 +464,6 @@ def verification_flight(result: StabilityResult, wingbeats: int = 5, attach=None
     sim = orbit.simulation(record_every=1)
     with (attach(sim) if attach else contextlib.nullcontext()):
         traj = sim.run(wingbeats)
-    flight = periodic.flight_from_trajectory(orbit, sim, traj)
+    flight = flight_from_trajectory(orbit, sim, traj)
     return replace(result, floquet={**result.floquet,
                                     "verification_flight": flight.to_dict()})

@@ -60,7 +60,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
@@ -90,7 +90,7 @@ __all__ = ["BALANCES", "BODY_PITCH", "BODY_ROLL", "BOUNDS", "COMPONENT_NAMES",
            "DEFAULT_UNKNOWNS", "DIFF_BOUNDS", "DIFF_SUFFIX", "FORCE_TOLERANCE_REL",
            "MOMENT_TOLERANCE", "PARAMETER_FIELDS", "UNITS", "AveragedLoads", "Configuration",
            "TrimResult", "averaged_loads", "bounds_of", "cached_hover_kinematics",
-           "check_names", "trim", "unit_of", "valid_unknowns", "weight"]
+           "check_names", "parse_assignments", "trim", "unit_of", "valid_unknowns", "weight"]
 
 #: convergence tolerances: force components relative to the weight, moments [N m]
 FORCE_TOLERANCE_REL = 1e-6
@@ -187,6 +187,47 @@ def bounds_of(name: str) -> tuple[float, float]:
     if name.endswith(DIFF_SUFFIX):
         return DIFF_BOUNDS[name.removesuffix(DIFF_SUFFIX)]
     return BOUNDS[name]
+
+
+def parse_assignments(parts: Iterable[str], expects: str, shown: str | None = None
+                      ) -> dict[str, float]:
+    """``NAME=VALUE`` strings -> ``{NAME: float(VALUE)}`` (command-line values).
+
+    The one parser of the CLI's ``--set NAME=VALUE`` (trim variables) and
+    ``--perturb STATE=VALUE,...`` (:func:`mjflap.flight.orbit.parse_perturbation`).
+    Names are stripped of surrounding blanks and not checked here.
+
+    Parameters
+    ----------
+    parts : iterable of str
+        The ``NAME=VALUE`` strings.
+    expects : str
+        Start of the error message, e.g. ``"--set expects NAME=VALUE (SI units)"``.
+    shown : str, optional
+        What the message shows as received (default: the offending part).
+
+    Returns
+    -------
+    dict of str to float
+        Name -> value, in the order given (a repeated name keeps the last).
+
+    Raises
+    ------
+    InputError
+        ``"{expects}, got {shown!r}"`` for a part without ``=`` or whose value
+        is not a number.
+    """
+    out: dict[str, float] = {}
+    for part in parts:
+        name, sep, value = part.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            got = part if shown is None else shown
+            raise InputError(f"{expects}, got {got!r}")
+    return out
 
 
 def check_names(names: Sequence[str], what: str = "unknown") -> None:
