@@ -1,1 +1,67 @@
-"""placeholder"""
+"""Flight analysis: hover trim, periodic orbit, stability and power-optimal kinematics.
+
+The layer above the MuJoCo simulation (:mod:`mjflap.sim`), in data-path order
+(Nakata, Liu & Bomphrey 2015 for the aerodynamics, eqs 2.1-2.14):
+
+* :mod:`mjflap.flight.trim` -- wingbeat-averaged hover trim of the tethered
+  quasi-steady loads: mean force (eq 2.3, both wings) balances the weight and
+  the mean moment (eq 2.13 torques plus lever arms) about the wingbeat-mean
+  centre of mass vanishes; unknowns e.g. frequency, body pitch, mean stroke
+  angle (:func:`trim`). MuJoCo-free: the insect enters as a
+  :class:`~mjflap.sim.morphology.BodyGeometry`.
+* :mod:`mjflap.flight.body_state` -- the eight body states (u, w, q, theta;
+  v, p, r, phi; stability axes) and their MuJoCo free-joint form.
+* :mod:`mjflap.flight.orbit` -- periodic-orbit trim of the full multibody
+  simulation: Newton shooting on the one-wingbeat map (:func:`periodic_trim`).
+* :mod:`mjflap.flight.floquet` -- Floquet analysis of that orbit (monodromy
+  matrix, multipliers, exponents; :func:`floquet`), compared with the averaged
+  model (Wu & Sun 2012), and free flight from the orbit (:func:`fly`).
+* :mod:`mjflap.flight.stability` -- cycle-averaged stability derivatives and
+  the longitudinal/lateral state matrices and modes (:func:`averaged_stability`;
+  :func:`with_floquet` adds the Floquet analysis).
+* :mod:`mjflap.flight.optimize` -- power-optimal hover kinematics of the
+  paper's §4: eq 4.1 (cosine stroke, three-harmonic feathering) minimising the
+  cycle-averaged power (eq 2.14) under the §4 constraints (:func:`optimize`).
+
+Frames: paper axes (X right, Y forward, Z up) for the trim and the stability
+analysis; SI units, radians. ``trim`` and ``optimize`` never import MuJoCo
+(an import-linter contract), so ``import mjflap.flight`` stays light: the
+names below load their module on first access.
+
+The functions :func:`~mjflap.flight.trim.trim`,
+:func:`~mjflap.flight.floquet.floquet` and
+:func:`~mjflap.flight.optimize.optimize` share their module's name, so they
+are not exported here (importing a submodule binds its name on the package,
+which would turn ``mjflap.flight.trim`` from the function into the module
+depending on import order): call ``mjflap.flight.trim.trim(...)`` or use the
+top-level ``mjflap`` exports.
+"""
+
+from mjflap._lazy import exports
+
+__all__, __getattr__, __dir__ = exports(__name__, {
+    # averaged trim (MuJoCo-free)
+    "TrimResult": "mjflap.flight.trim",
+    "Configuration": "mjflap.flight.trim",
+    "AveragedLoads": "mjflap.flight.trim",
+    "averaged_loads": "mjflap.flight.trim",
+    # body state, periodic orbit and Floquet analysis (MuJoCo)
+    "STATES": "mjflap.flight.body_state",
+    "periodic_trim": "mjflap.flight.orbit",
+    "PeriodicTrim": "mjflap.flight.orbit",
+    "OrbitStart": "mjflap.flight.orbit",
+    "FloquetResult": "mjflap.flight.floquet",
+    "Flight": "mjflap.flight.floquet",
+    "fly": "mjflap.flight.floquet",
+    # cycle-averaged stability
+    "averaged_stability": "mjflap.flight.stability",
+    "StabilityResult": "mjflap.flight.stability",
+    "Derivatives": "mjflap.flight.stability",
+    "Mode": "mjflap.flight.stability",
+    "with_floquet": "mjflap.flight.stability",
+    "verification_flight": "mjflap.flight.stability",
+    # power-optimal kinematics (MuJoCo-free)
+    "OptimizationResult": "mjflap.flight.optimize",
+    "Performance": "mjflap.flight.optimize",
+    "performance": "mjflap.flight.optimize",
+})

@@ -60,6 +60,11 @@ from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import TABLE2, KinematicState, WingKinematics, eq41_kinematics
 from mjflap.errors import InputError
 
+__all__ = ["AMPLITUDE_LIMIT", "BOUNDS", "CONSTRAINT_TOLERANCE", "HORIZONTAL_LIMIT", "PAPER_MASS",
+           "PARAMETER_NAMES", "PENALTY", "OptimizationResult", "Performance",
+           "eq41_state", "kinematics_of", "optimize", "performance", "stderr_progress",
+           "table2_vector"]
+
 PARAMETER_NAMES = ("a_p", "a_f0", "a_f1", "a_f2", "a_f3", "b_f1", "b_f2", "b_f3", "f")
 _DEG = math.pi / 180.0
 #: §4 parameter ranges [rad, Hz]
@@ -84,10 +89,24 @@ CONSTRAINT_TOLERANCE = 1e-6
 
 @dataclass(frozen=True, kw_only=True)
 class Performance:
-    """Cycle-averaged performance of eq 4.1 kinematics, both wings.
+    """Cycle-averaged performance of eq 4.1 kinematics, both wings (§4).
 
-    power [W]; weight_support = <F_Z> / (m g); horizontal_ratio = <F_Y> / (m g)
-    (signed); vertical_force [N]; samples per wingbeat.
+    Parameters
+    ----------
+    power : float
+        Mean aerodynamic power, eq 2.14 [W].
+    weight_support : float
+        <F_Z> / (m g) [-] (constraint 1: >= 1).
+    horizontal_ratio : float
+        <F_Y> / (m g), signed [-] (constraint 2: |.| < 0.1).
+    vertical_force : float
+        <F_Z> [N].
+    samples : int
+        Samples per wingbeat.
+    leading_edge_margin : float, default pi/2
+        pi/2 - max |alpha_4.1| [rad] (constraint 4: >= 0).
+    leading_edge : bool, default True
+        Whether constraint 4 applies.
     """
 
     power: float
@@ -99,16 +118,44 @@ class Performance:
     leading_edge: bool = True
 
     def feasible(self, tol: float = CONSTRAINT_TOLERANCE) -> bool:
-        """The §4 constraints within ``tol`` (the amplitude one holds by the bounds),
-        with constraint 4 (consistent leading edge) when ``leading_edge``."""
+        """Whether the §4 constraints hold.
+
+        The amplitude constraint holds by the bounds; constraint 4 (consistent
+        leading edge) counts when ``leading_edge``.
+
+        Parameters
+        ----------
+        tol : float, default CONSTRAINT_TOLERANCE
+            Slack on each constraint.
+
+        Returns
+        -------
+        bool
+            Constraints 1, 2 (and 4) within ``tol``.
+        """
         edge_ok = self.leading_edge_margin >= -tol or not self.leading_edge
         return edge_ok and self.weight_support >= 1.0 - tol and abs(
             self.horizontal_ratio) <= HORIZONTAL_LIMIT + tol
 
 
 def eq41_state(x: np.ndarray, samples: int) -> KinematicState:
-    """Sampled eq 4.1 kinematics (eq 2.1 convention) of the parameter vector
-    ``x`` (PARAMETER_NAMES order, radians / Hz), one wingbeat."""
+    """Sampled eq 4.1 kinematics of a parameter vector, one wingbeat.
+
+    Angles and their analytic derivatives, converted to the eq 2.1 convention
+    (``alpha = pi/2 - alpha_4.1``, horizontal stroke plane, no deviation).
+
+    Parameters
+    ----------
+    x : ndarray, shape (9,)
+        :data:`PARAMETER_NAMES` order (a_p, a_f0..3, b_f1..3 [rad], f [Hz]).
+    samples : int
+        Samples per wingbeat (t = k / (samples f)).
+
+    Returns
+    -------
+    KinematicState
+        Time [s], angles [rad], rates [rad/s] and accelerations [rad/s^2].
+    """
     a_p, a_f0, a1, a2, a3, b1, b2, b3, f = (float(v) for v in x)
     tau = np.arange(samples) / samples
     w = 2 * math.pi * f
@@ -130,8 +177,27 @@ def eq41_state(x: np.ndarray, samples: int) -> KinematicState:
 
 def performance(coeffs: CoefficientSet, x: np.ndarray, samples: int = 200,
                 mass: float = PAPER_MASS, leading_edge: bool = True) -> Performance:
-    """Power, weight support, horizontal-force ratio and leading-edge margin
-    pi/2 - max |alpha_4.1| of ``x`` (module doc)."""
+    """Cycle-averaged performance of eq 4.1 kinematics (module doc).
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients.
+    x : ndarray, shape (9,)
+        Parameters (:data:`PARAMETER_NAMES`, rad / Hz).
+    samples : int, default 200
+        Samples per wingbeat.
+    mass : float, default PAPER_MASS
+        Insect mass [kg] for the weight.
+    leading_edge : bool, default True
+        Whether constraint 4 counts in :meth:`Performance.feasible`.
+
+    Returns
+    -------
+    Performance
+        Power, weight support, horizontal-force ratio and leading-edge margin
+        pi/2 - max |alpha_4.1|.
+    """
     state = eq41_state(x, samples)
     res = evaluate_state(coeffs, state)
     w = mass * GRAVITY
@@ -145,13 +211,32 @@ def performance(coeffs: CoefficientSet, x: np.ndarray, samples: int = 200,
 
 
 def kinematics_of(x: np.ndarray, name: str = "optimum") -> WingKinematics:
-    """The :class:`WingKinematics` of a parameter vector (via eq41_kinematics)."""
+    """The :class:`~mjflap.core.kinematics.WingKinematics` of an eq 4.1 parameter vector.
+
+    Parameters
+    ----------
+    x : ndarray, shape (9,)
+        Parameters (:data:`PARAMETER_NAMES`, rad / Hz).
+    name : str, default "optimum"
+        Name of the kinematics.
+
+    Returns
+    -------
+    WingKinematics
+        Via :func:`mjflap.core.kinematics.eq41_kinematics`.
+    """
     a_p, a_f0, a1, a2, a3, b1, b2, b3, f = (float(v) for v in x)
     return eq41_kinematics(a_p=a_p, a_f=(a_f0, a1, a2, a3), b_f=(b1, b2, b3), f=f, name=name)
 
 
 def table2_vector() -> np.ndarray:
-    """Table 2 of the paper as a parameter vector (PARAMETER_NAMES order)."""
+    """Table 2 of the paper as a parameter vector.
+
+    Returns
+    -------
+    ndarray, shape (9,)
+        :data:`PARAMETER_NAMES` order (rad / Hz).
+    """
     return np.array([TABLE2[k] for k in PARAMETER_NAMES])
 
 
@@ -159,11 +244,31 @@ def table2_vector() -> np.ndarray:
 class OptimizationResult:
     """Outcome of :func:`optimize`.
 
-    parameters: optimum (PARAMETER_NAMES, rad / Hz); performance: verified at
-    samples_verify; search_performance: at samples_search; table2: Table 2
-    performance with the same coefficients (samples_verify); success: the
-    verified optimum satisfies the constraints; message: notes; nfev,
-    elapsed_s, seed, settings.
+    Parameters
+    ----------
+    parameters : dict of str to float
+        The optimum (:data:`PARAMETER_NAMES`, rad / Hz; eq 4.1, Table 2
+        convention).
+    performance : Performance
+        Verified at ``samples_verify``.
+    search_performance : Performance
+        At ``samples_search``.
+    table2 : Performance
+        Table 2 with the same coefficients (``samples_verify``).
+    success : bool
+        The verified optimum satisfies the constraints.
+    message : str
+        Notes of the global and local stages.
+    nfev : int
+        Distinct performance evaluations.
+    elapsed_s : float
+        Wall time [s].
+    seed : int or None
+        The DE seed.
+    coefficients : str
+        Name of the coefficient set.
+    settings : dict, optional
+        The optimiser settings.
     """
 
     parameters: dict[str, float]
@@ -180,10 +285,19 @@ class OptimizationResult:
 
     @property
     def vector(self) -> np.ndarray:
+        """The optimum as a (9,) vector (:data:`PARAMETER_NAMES` order)."""
         return np.array([self.parameters[k] for k in PARAMETER_NAMES])
 
     def to_dict(self) -> dict:
-        """JSON-ready summary (``mjflap optimize --json``)."""
+        """JSON-ready summary (``mjflap optimize --json``).
+
+        Returns
+        -------
+        dict
+            Success, message, parameters (and Table 2's) with units, amplitude,
+            power, constraints, performance at both resolutions, Table 2's,
+            mass, gravity, nfev, timing, seed and settings.
+        """
         def perf(p: Performance) -> dict:
             return {"power_W": p.power, "weight_support": p.weight_support,
                     "horizontal_force_ratio": p.horizontal_ratio,
@@ -217,6 +331,53 @@ class OptimizationResult:
         }
 
 
+class _Objective:
+    """Cached :func:`performance` evaluations (counted) and the penalised DE objective."""
+
+    def __init__(self, coeffs: CoefficientSet, samples: int, leading_edge: bool,
+                 ref_power: float) -> None:
+        self.coeffs, self.samples, self.leading_edge = coeffs, samples, leading_edge
+        self.ref_power = ref_power
+        self.nfev = 0
+        self.cache: dict[tuple[int, bytes], Performance] = {}
+
+    def perf(self, x: np.ndarray, n: int | None = None) -> Performance:
+        """Performance of ``x`` at ``n`` samples per wingbeat (default the search's)."""
+        n = self.samples if n is None else n
+        key = (n, np.asarray(x, float).tobytes())
+        if key not in self.cache:
+            if len(self.cache) > 20000:
+                self.cache.clear()
+            self.nfev += 1
+            self.cache[key] = performance(self.coeffs, x, n, leading_edge=self.leading_edge)
+        return self.cache[key]
+
+    def penalised(self, x: np.ndarray) -> float:
+        """Power / P_ref plus a quadratic exterior penalty on constraints 1, 2 (and 4)."""
+        p = self.perf(x)
+        short = max(0.0, 1.0 - p.weight_support)
+        side = max(0.0, abs(p.horizontal_ratio) - HORIZONTAL_LIMIT)
+        flip = max(0.0, -p.leading_edge_margin) if self.leading_edge else 0.0
+        miss = short + side + flip
+        return p.power / self.ref_power + PENALTY * miss + PENALTY * miss**2
+
+    def callback(self, progress: Callable[[str], None] | None) -> Callable[..., None]:
+        """DE callback reporting every 10th generation to ``progress``."""
+        generation = {"k": 0}
+
+        def callback(intermediate_result) -> None:
+            generation["k"] += 1
+            if progress and (generation["k"] % 10 == 0 or generation["k"] == 1):
+                x = intermediate_result.x
+                p = self.perf(x)
+                progress(f"optimize: generation {generation['k']}: power "
+                         f"{p.power * 1e3:.4f} mW, weight support {p.weight_support:.4f}, "
+                         f"f {x[-1]:.3f} Hz, amplitude {math.degrees(2 * x[0]):.2f} deg, "
+                         f"nfev {self.nfev}")
+
+        return callback
+
+
 def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150,
              popsize: int = 15, tol: float = 1e-7, samples_search: int = 200,
              samples_verify: int = 1000, local: bool = True, starts_polished: int = 3,
@@ -224,14 +385,49 @@ def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150
              progress: Callable[[str], None] | None = None) -> OptimizationResult:
     """Power-optimal eq 4.1 kinematics under the §4 constraints (module doc).
 
-    seed: DE seed (reproducible for a fixed seed); maxiter, popsize, tol: DE
-    settings; samples_search / samples_verify: samples per wingbeat inside the
-    optimiser / for the verification; local: run the SLSQP polish from the
-    ``starts_polished`` best DE members and ``random_starts`` seeded random
-    points of the box (the best feasible result is kept; the random starts
-    guard against DE settling in the pitching-only basin a_p -> 0, f -> 100 Hz
-    that the CIQSM coefficients admit); progress: a
-    callable receiving one-line progress messages (e.g. print to stderr).
+    Differential evolution on the penalised power, SLSQP polish from several
+    starts, verification at ``samples_verify`` (re-polished there if the
+    constraints fail).
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients of the hawkmoth wing.
+    seed : int or None, default 0
+        DE seed (reproducible for a fixed seed; also seeds the random starts).
+    maxiter : int, default 150
+        DE generations.
+    popsize : int, default 15
+        DE population per parameter.
+    tol : float, default 1e-7
+        DE relative tolerance.
+    samples_search : int, default 200
+        Samples per wingbeat inside the optimiser.
+    samples_verify : int, default 1000
+        Samples per wingbeat of the verification.
+    local : bool, default True
+        Run the SLSQP polish.
+    starts_polished : int, default 3
+        Polish from this many best DE members.
+    random_starts : int, default 8
+        And from this many seeded random points of the box (they guard
+        against DE settling in the pitching-only basin a_p -> 0, f -> 100 Hz
+        that the CIQSM coefficients admit); the best feasible result is kept.
+    leading_edge : bool, default True
+        Impose constraint 4 (the same leading edge in both half-strokes).
+    progress : callable, optional
+        Receives one-line progress messages (e.g. :func:`stderr_progress`).
+
+    Returns
+    -------
+    OptimizationResult
+        The optimum (eq 4.1 parameters, rad / Hz), its verified performance and
+        Table 2's with the same coefficients.
+
+    Raises
+    ------
+    InputError
+        For a non-integer or too small ``maxiter``, ``popsize`` or sample count.
     """
     for key, val, low in (("maxiter", maxiter, 1), ("popsize", popsize, 2),
                           ("samples_search", samples_search, 16),
@@ -242,68 +438,20 @@ def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150
     lo = np.array([BOUNDS[k][0] for k in PARAMETER_NAMES])
     hi = np.array([BOUNDS[k][1] for k in PARAMETER_NAMES])
     ref_power = performance(coeffs, table2_vector(), samples_search).power
-    counter = {"nfev": 0}
-    cache: dict[tuple[int, bytes], Performance] = {}
-
-    def perf(x: np.ndarray, n: int = samples_search) -> Performance:
-        key = (n, np.asarray(x, float).tobytes())
-        if key not in cache:
-            if len(cache) > 20000:
-                cache.clear()
-            counter["nfev"] += 1
-            cache[key] = performance(coeffs, x, n, leading_edge=leading_edge)
-        return cache[key]
-
-    def constraints_of(x: np.ndarray, n: int = samples_search) -> np.ndarray:
-        p = perf(x, n)
-        return np.array([p.weight_support, p.horizontal_ratio])
-
-    def penalised(x: np.ndarray) -> float:
-        """Power / P_ref plus a quadratic exterior penalty on constraints 1 and 2."""
-        p = perf(x)
-        short = max(0.0, 1.0 - p.weight_support)
-        side = max(0.0, abs(p.horizontal_ratio) - HORIZONTAL_LIMIT)
-        flip = max(0.0, -p.leading_edge_margin) if leading_edge else 0.0
-        miss = short + side + flip
-        return p.power / ref_power + PENALTY * miss + PENALTY * miss**2
-
-    generation = {"k": 0}
-
-    def callback(intermediate_result) -> None:
-        generation["k"] += 1
-        if progress and (generation["k"] % 10 == 0 or generation["k"] == 1):
-            x = intermediate_result.x
-            p = perf(x)
-            progress(f"optimize: generation {generation['k']}: power {p.power * 1e3:.4f} mW, "
-                     f"weight support {p.weight_support:.4f}, f {x[-1]:.3f} Hz, "
-                     f"amplitude {math.degrees(2 * x[0]):.2f} deg, nfev {counter['nfev']}")
-
-    de = differential_evolution(penalised, list(zip(lo, hi, strict=True)), seed=seed,
+    obj = _Objective(coeffs, samples_search, leading_edge, ref_power)
+    de = differential_evolution(obj.penalised, list(zip(lo, hi, strict=True)), seed=seed,
                                 maxiter=maxiter, popsize=popsize, tol=tol, polish=False,
-                                init="latinhypercube", updating="deferred", callback=callback)
+                                init="latinhypercube", updating="deferred",
+                                callback=obj.callback(progress))
     notes = [f"DE: {de.message} ({de.nit} generations)"]
     if progress:
-        progress(f"optimize: DE done after {de.nit} generations, nfev {counter['nfev']}")
-    order = np.argsort(de.population_energies)
-    starts = [np.clip(de.population[k], lo, hi) for k in order[:starts_polished]]
-    rng = np.random.default_rng(seed)  # multi-start: seeded random points of the box
-    starts += [lo + rng.random(len(lo)) * (hi - lo) for _ in range(random_starts)]
+        progress(f"optimize: DE done after {de.nit} generations, nfev {obj.nfev}")
     x = np.clip(de.x, lo, hi)
     if local:
-        best = None
-        for k, x0 in enumerate(starts):
-            xk, note = _polish(x0, lo, hi, lambda v: perf(v), ref_power)
-            pk = perf(xk)
-            if pk.feasible() and (best is None or pk.power < best[1].power):
-                best = (xk, pk, f"best of {len(starts)} SLSQP starts: start {k}: {note}")
-        if best is not None:
-            x = best[0]
-            notes.append(best[2])
-        else:
-            notes.append("no SLSQP start reached a feasible point")
+        x = _best_polished(de, obj, lo, hi, seed, starts_polished, random_starts, x, notes)
     verified = performance(coeffs, x, samples_verify, leading_edge=leading_edge)
     if local and not verified.feasible():
-        x, note = _polish(x, lo, hi, lambda v: perf(v, samples_verify), ref_power)
+        x, note = _polish(x, lo, hi, lambda v: obj.perf(v, samples_verify), ref_power)
         notes.append(f"re-polished at {samples_verify} samples: {note}")
         verified = performance(coeffs, x, samples_verify, leading_edge=leading_edge)
     success = verified.feasible()
@@ -317,13 +465,35 @@ def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150
         parameters=dict(zip(PARAMETER_NAMES, (float(v) for v in x), strict=True)),
         performance=verified, search_performance=performance(coeffs, x, samples_search),
         table2=performance(coeffs, table2_vector(), samples_verify), success=success,
-        message="; ".join(notes), nfev=counter["nfev"], elapsed_s=time.perf_counter() - t0,
+        message="; ".join(notes), nfev=obj.nfev, elapsed_s=time.perf_counter() - t0,
         seed=seed, coefficients=coeffs.name,
         settings={"maxiter": maxiter, "popsize": popsize, "tol": tol,
                   "samples_search": samples_search, "samples_verify": samples_verify,
                   "local": local, "global": "scipy differential_evolution (penalty)",
                   "starts_polished": starts_polished, "random_starts": random_starts,
                   "local_method": "SLSQP" if local else None})
+
+
+def _best_polished(de, obj: _Objective, lo: np.ndarray, hi: np.ndarray, seed: int | None,
+                   starts_polished: int, random_starts: int, x: np.ndarray,
+                   notes: list[str]) -> np.ndarray:
+    """SLSQP from the best DE members and seeded random points of the box; the best
+    feasible result (``x`` when none is feasible), with a note appended."""
+    order = np.argsort(de.population_energies)
+    starts = [np.clip(de.population[k], lo, hi) for k in order[:starts_polished]]
+    rng = np.random.default_rng(seed)  # multi-start: seeded random points of the box
+    starts += [lo + rng.random(len(lo)) * (hi - lo) for _ in range(random_starts)]
+    best = None
+    for k, x0 in enumerate(starts):
+        xk, note = _polish(x0, lo, hi, obj.perf, obj.ref_power)
+        pk = obj.perf(xk)
+        if pk.feasible() and (best is None or pk.power < best[1].power):
+            best = (xk, pk, f"best of {len(starts)} SLSQP starts: start {k}: {note}")
+    if best is None:
+        notes.append("no SLSQP start reached a feasible point")
+        return x
+    notes.append(best[2])
+    return best[0]
 
 
 def _polish(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -355,5 +525,11 @@ def _polish(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
 
 
 def stderr_progress(message: str) -> None:
-    """Progress sink for the CLI."""
+    """Progress sink for the CLI: print ``message`` to stderr.
+
+    Parameters
+    ----------
+    message : str
+        One line of progress.
+    """
     print(message, file=sys.stderr, flush=True)

@@ -80,6 +80,11 @@ from mjflap.flight.trim import (
 )
 from mjflap.sim.morphology import BodyGeometry, Morphology, body_geometry, hawkmoth_morphology
 
+__all__ = ["LATERAL_STATES", "LOAD_NAMES", "LONGITUDINAL_STATES", "MOTION_NAMES", "Derivatives",
+           "Mode", "StabilityResult", "averaged_stability", "body_motion_wrench", "derivatives",
+           "lateral_matrix", "longitudinal_matrix", "modes", "require_free_model",
+           "verification_flight", "with_floquet"]
+
 MOTION_NAMES = ("v", "u", "w", "q", "p", "r")  # columns: V_X, V_Y, V_Z, Om_X, Om_Y, Om_Z
 LOAD_NAMES = ("Y", "X", "Z", "M", "L", "N")  # rows: F_X, F_Y, F_Z, M_X, M_Y, M_Z
 LONGITUDINAL_STATES = ("u", "w", "q", "theta")
@@ -117,8 +122,35 @@ def _wing_means(coeffs: CoefficientSet, params: HoverParameters, pivot: np.ndarr
 def body_motion_wrench(coeffs: CoefficientSet, geometry: BodyGeometry, config: Configuration,
                        com: np.ndarray, velocity_s: np.ndarray, rate_s: np.ndarray,
                        samples: int = 200) -> np.ndarray:
-    """Mean aerodynamic (F, M about ``com``) in stability axes, (6,), for body
-    velocity / angular velocity given in stability axes (module doc)."""
+    """Mean aerodynamic wrench of both wings under body motion, stability axes.
+
+    Per wing, the quasi-steady loads of :func:`mjflap.core.aero.evaluate` with
+    the pivot velocity and the wing angular velocity including the body's
+    motion (module doc); the left wing is the mirror image of a right wing
+    that sees the mirrored motion.
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients.
+    geometry : BodyGeometry
+        Pivots in B [m].
+    config : Configuration
+        Both wings' parameters and the trim attitude.
+    com : ndarray, shape (3,)
+        Moment reference (the wingbeat-mean centre of mass), B [m].
+    velocity_s : ndarray, shape (3,)
+        Body velocity V, stability axes [m/s].
+    rate_s : ndarray, shape (3,)
+        Body angular velocity Omega, stability axes [rad/s].
+    samples : int, default 200
+        Samples per wingbeat.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        (F_X, F_Y, F_Z [N], M_X, M_Y, M_Z [N m] about ``com``), stability axes.
+    """
     r0 = config.attitude
     v_b, w_b = r0.T @ velocity_s, r0.T @ rate_s
     s = PAPER_MIRROR
@@ -138,10 +170,20 @@ def body_motion_wrench(coeffs: CoefficientSet, geometry: BodyGeometry, config: C
 
 @dataclass(frozen=True, kw_only=True)
 class Derivatives:
-    """Stability derivatives: jacobian (6, 6) of (F_X, F_Y, F_Z, M_X, M_Y, M_Z) in
-    stability axes w.r.t. (V_X, V_Y, V_Z, Omega_X, Omega_Y, Omega_Z) [SI];
-    step_velocity [m/s], step_rate [rad/s] of the central differences;
-    richardson_error: max |J(h) - J(h/2)| relative to max |J| (truncation check)."""
+    """Stability derivatives of the cycle-averaged loads (module doc).
+
+    Parameters
+    ----------
+    jacobian : ndarray, shape (6, 6)
+        d(F_X, F_Y, F_Z, M_X, M_Y, M_Z) / d(V_X, V_Y, V_Z, Omega_X, Omega_Y,
+        Omega_Z), stability axes [SI: N s/m, N s/rad, N m s/m, N m s/rad].
+    step_velocity : float
+        Central-difference step of the velocities [m/s].
+    step_rate : float
+        Central-difference step of the rates [rad/s].
+    richardson_error : float
+        max |J(h) - J(h/2)| relative to max |J| (truncation check) [-].
+    """
 
     jacobian: np.ndarray
     step_velocity: float
@@ -149,7 +191,24 @@ class Derivatives:
     richardson_error: float
 
     def get(self, name: str) -> float:
-        """A derivative by name, e.g. ``X_u``, ``M_q``, ``N_r``."""
+        """A derivative by name.
+
+        Parameters
+        ----------
+        name : str
+            ``LOAD_motion``, LOAD in :data:`LOAD_NAMES`, motion in
+            :data:`MOTION_NAMES`, e.g. ``X_u``, ``M_q``, ``N_r``.
+
+        Returns
+        -------
+        float
+            The derivative [SI].
+
+        Raises
+        ------
+        InputError
+            For an unknown name.
+        """
         try:
             load, motion = name.split("_")
             return float(self.jacobian[LOAD_NAMES.index(load), MOTION_NAMES.index(motion)])
@@ -158,8 +217,18 @@ class Derivatives:
                              f"{LOAD_NAMES} and motion in {MOTION_NAMES}") from None
 
     def named(self, kind: str) -> dict[str, float]:
-        """The nine ``longitudinal`` (X, Z, M by u, w, q) or ``lateral`` (Y, L, N by
-        v, p, r) derivatives."""
+        """The nine derivatives of one block.
+
+        Parameters
+        ----------
+        kind : {"longitudinal", "lateral"}
+            Longitudinal: X, Z, M by u, w, q; lateral: Y, L, N by v, p, r.
+
+        Returns
+        -------
+        dict of str to float
+            ``X_u`` ... -> value [SI].
+        """
         loads, motions = (("X", "Z", "M"), ("u", "w", "q")) if kind == "longitudinal" else (
             ("Y", "L", "N"), ("v", "p", "r"))
         return {f"{a}_{b}": self.get(f"{a}_{b}") for a in loads for b in motions}
@@ -168,10 +237,32 @@ class Derivatives:
 def derivatives(coeffs: CoefficientSet, geometry: BodyGeometry, config: Configuration,
                 com: np.ndarray, reference_speed: float, samples: int = 200,
                 relative_step: float = 1e-3) -> Derivatives:
-    """Central differences of :func:`body_motion_wrench` about V = Omega = 0.
+    """Stability derivatives: central differences of :func:`body_motion_wrench` at hover.
 
-    Steps: ``relative_step * reference_speed`` [m/s] and that divided by the wing
-    length [rad/s]; repeated at half the step for ``richardson_error``.
+    About V = Omega = 0, Richardson-extrapolated from steps h and h/2.
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients.
+    geometry : BodyGeometry
+        Pivots in B [m] and the wing length.
+    config : Configuration
+        The trim.
+    com : ndarray, shape (3,)
+        Moment reference, B [m].
+    reference_speed : float
+        U_ref [m/s] (mean wingtip speed).
+    samples : int, default 200
+        Samples per wingbeat.
+    relative_step : float, default 1e-3
+        Velocity step ``relative_step * reference_speed`` [m/s]; the rate step
+        is that divided by the wing length [rad/s].
+
+    Returns
+    -------
+    Derivatives
+        The (6, 6) Jacobian with its steps and Richardson error.
     """
     hv = relative_step * reference_speed
     hw = hv / geometry.wing_length
@@ -195,7 +286,24 @@ def derivatives(coeffs: CoefficientSet, geometry: BodyGeometry, config: Configur
 
 def longitudinal_matrix(d: Derivatives, mass: float, inertia: np.ndarray,
                         gravity: float = GRAVITY) -> np.ndarray:
-    """A of d(u, w, q, theta)/dt = A (u, w, q, theta) (module doc)."""
+    """Longitudinal state matrix of the rigid body at hover (module doc).
+
+    Parameters
+    ----------
+    d : Derivatives
+        Stability derivatives.
+    mass : float
+        Total mass [kg].
+    inertia : ndarray, shape (3, 3)
+        Inertia about the centre of mass, stability axes [kg m^2].
+    gravity : float, default GRAVITY
+        [m/s^2].
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+        A of d(u, w, q, theta)/dt = A (u, w, q, theta) [SI].
+    """
     g = d.get
     ixx = inertia[0, 0]
     return np.array([
@@ -208,7 +316,25 @@ def longitudinal_matrix(d: Derivatives, mass: float, inertia: np.ndarray,
 
 def lateral_matrix(d: Derivatives, mass: float, inertia: np.ndarray,
                    gravity: float = GRAVITY) -> np.ndarray:
-    """A of d(v, p, r, phi)/dt = A (v, p, r, phi) (module doc)."""
+    """Lateral state matrix of the rigid body at hover (module doc).
+
+    Parameters
+    ----------
+    d : Derivatives
+        Stability derivatives.
+    mass : float
+        Total mass [kg].
+    inertia : ndarray, shape (3, 3)
+        Inertia about the centre of mass, stability axes [kg m^2] (its
+        (Y, Z) block: roll about Y, yaw about Z).
+    gravity : float, default GRAVITY
+        [m/s^2].
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+        A of d(v, p, r, phi)/dt = A (v, p, r, phi) [SI].
+    """
     g = d.get
     i_lat = inertia[1:, 1:]  # (Y, Z) block: roll about Y, yaw about Z
     moments = np.linalg.solve(i_lat, np.array([[g("L_v"), g("L_p"), g("L_r")],
@@ -223,10 +349,27 @@ def lateral_matrix(d: Derivatives, mass: float, inertia: np.ndarray,
 
 @dataclass(frozen=True, kw_only=True)
 class Mode:
-    """One eigen-mode. eigenvalue [1/s]; vector: eigenvector of the SI state;
-    shape: the scaled, normalised mode shape (module doc); kind: classification;
-    time_to_double_or_half_s: ln 2 / |Re lambda| [s] (double if unstable);
-    period_s: 2 pi / |Im lambda| [s] or None; dominant: state name."""
+    """One eigen-mode of the averaged linear model.
+
+    Parameters
+    ----------
+    eigenvalue : complex
+        lambda [1/s].
+    vector : ndarray, shape (4,)
+        Eigenvector of the SI state.
+    shape : ndarray, shape (4,)
+        The scaled mode shape, dominant component 1 (module doc).
+    kind : str
+        Classification (:func:`modes`).
+    time_to_double_or_half_s : float or None
+        ln 2 / |Re lambda| [s] (to double if unstable); None when neutral.
+    period_s : float or None
+        2 pi / |Im lambda| [s], None when not oscillatory.
+    dominant : str
+        Name of the dominant state.
+    states : tuple of str
+        Names of the states (the block's).
+    """
 
     eigenvalue: complex
     vector: np.ndarray
@@ -238,6 +381,14 @@ class Mode:
     states: tuple[str, ...]
 
     def to_dict(self) -> dict:
+        """JSON-ready summary of the mode.
+
+        Returns
+        -------
+        dict
+            Eigenvalue [re, im] (1/s), kind, time to half or double [s],
+            period [s], dominant state, shape magnitude and phase [deg].
+        """
         return {
             "eigenvalue": [self.eigenvalue.real, self.eigenvalue.imag],
             "kind": self.kind,
@@ -252,14 +403,27 @@ class Mode:
 
 
 def modes(a: np.ndarray, states: tuple[str, ...], scale: np.ndarray) -> list[Mode]:
-    """Eigen-decomposition of ``a`` with classified modes, sorted by Re lambda
-    (largest first). ``scale`` multiplies the SI state for the mode shapes.
+    """Eigen-decomposition of a state matrix with classified modes.
 
     Kinds: "unstable oscillatory" / "stable oscillatory" (complex pair, one
     reported), "divergence" (real > 0), "fast subsidence" / "slow subsidence"
     (real < 0; fast where |lambda| is at or above the geometric mean of the
     stable real eigenvalues of this matrix, "subsidence" if alone), "neutral"
     (|lambda| < 1e-9 |A|).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        State matrix [SI].
+    states : tuple of str
+        Names of the n states.
+    scale : ndarray, shape (n,)
+        Multiplies the SI state for the mode shapes (1/U_ref, R/U_ref, 1).
+
+    Returns
+    -------
+    list of Mode
+        Sorted by Re lambda, largest first (complex pairs once, Im >= 0).
     """
     lam, vec = np.linalg.eig(a)
     tiny = 1e-9 * max(np.max(np.abs(a)), 1e-300)
@@ -298,9 +462,35 @@ def modes(a: np.ndarray, states: tuple[str, ...], scale: np.ndarray) -> list[Mod
 class StabilityResult:
     """Averaged linear model about a trim: derivatives, state matrices and modes.
 
-    mass [kg]; inertia (3, 3) about the centre of mass in stability axes [kg m^2];
-    reference_speed U_ref [m/s]; reference_time R / U_ref [s]; floquet: None
-    here (filled by the MuJoCo simulation layer)."""
+    Parameters
+    ----------
+    trim : TrimResult
+        The trim linearised about.
+    derivatives : Derivatives
+        Stability derivatives.
+    mass : float
+        Total mass [kg].
+    inertia : ndarray, shape (3, 3)
+        Inertia about the centre of mass, stability axes [kg m^2].
+    longitudinal : ndarray, shape (4, 4)
+        Longitudinal state matrix (u, w, q, theta).
+    lateral : ndarray, shape (4, 4)
+        Lateral state matrix (v, p, r, phi).
+    longitudinal_modes : list of Mode
+        Modes of ``longitudinal``.
+    lateral_modes : list of Mode
+        Modes of ``lateral``.
+    reference_speed : float
+        U_ref = 2 Phi f R [m/s].
+    reference_time : float
+        R / U_ref [s].
+    floquet : dict, optional
+        The Floquet analysis of the MuJoCo orbit (:func:`with_floquet`;
+        None: averaged model only).
+    orbit : PeriodicTrim, optional
+        The MuJoCo periodic orbit (:class:`mjflap.flight.orbit.PeriodicTrim`)
+        behind ``floquet`` (None without it).
+    """
 
     trim: TrimResult
     derivatives: Derivatives
@@ -313,12 +503,18 @@ class StabilityResult:
     reference_speed: float
     reference_time: float
     floquet: dict | None = None
-    #: the MuJoCo periodic orbit (:class:`mjflap.flight.orbit.PeriodicTrim`) behind
-    #: ``floquet`` (None without it)
     orbit: object | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict:
-        """JSON-ready summary (``mjflap stability --json``)."""
+        """JSON-ready summary (``mjflap stability --json``).
+
+        Returns
+        -------
+        dict
+            The trim, axes note, mass, inertia, reference scales,
+            finite-difference steps, both blocks (state matrix, derivatives,
+            eigenvalues, modes) and the Floquet analysis (or null and a note).
+        """
         def spectrum(a: np.ndarray) -> list[list[float]]:
             lam = np.linalg.eigvals(a)
             lam = lam[np.lexsort((-lam.imag, -lam.real))]
@@ -366,11 +562,32 @@ class StabilityResult:
 def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, *,
                        trim_result: TrimResult | None = None, samples: int = 200,
                        relative_step: float = 1e-3) -> StabilityResult:
-    """Cycle-averaged linear model about ``trim_result`` (default: the default
-    longitudinal trim of :func:`mjflap.flight.trim.trim` for ``coeffs``).
+    """Cycle-averaged linear stability model about a hover trim (module doc).
 
-    Raises :class:`InputError` if the trim did not converge or is not left/right
-    symmetric (the longitudinal/lateral split needs a symmetric trim).
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients.
+    morph : Morphology, optional
+        The insect (default: the trim's geometry, else the hawkmoth).
+    trim_result : TrimResult, optional
+        The trim (default: the longitudinal trim of
+        :func:`mjflap.flight.trim.trim` for ``coeffs`` and ``morph``).
+    samples : int, default 200
+        Samples per wingbeat of the derivatives.
+    relative_step : float, default 1e-3
+        Finite-difference step relative to U_ref (:func:`derivatives`).
+
+    Returns
+    -------
+    StabilityResult
+        Derivatives, state matrices and modes (``floquet`` None).
+
+    Raises
+    ------
+    InputError
+        If the trim did not converge or is not left/right symmetric (the
+        longitudinal/lateral split needs a symmetric trim).
     """
     if morph is None and (trim_result is None or trim_result.geometry is None):
         morph = hawkmoth_morphology()
@@ -411,13 +628,37 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
 
 def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
                  relative_step: float = 1e-4) -> StabilityResult:
-    """``result`` with ``floquet`` filled: periodic trim of the MuJoCo model
-    (:func:`mjflap.flight.orbit.periodic_trim`, started from ``result.trim``) and its
-    Floquet multipliers, exponents and modes compared with the averaged
-    eigenvalues. ``model``: free-flying MuJoCo model (default the packaged
-    hawkmoth; it must match the morphology of the averaged trim). Raises
-    :class:`InputError` for a model without a free joint or an unconverged
-    periodic trim (the message says why)."""
+    """The averaged model with the Floquet analysis of the MuJoCo orbit added.
+
+    Periodic trim of the MuJoCo model (:func:`mjflap.flight.orbit.periodic_trim`,
+    started from ``result.trim``) and its Floquet multipliers, exponents and
+    modes (:func:`mjflap.flight.floquet.floquet`) compared with the averaged
+    eigenvalues.
+
+    Parameters
+    ----------
+    result : StabilityResult
+        The averaged model.
+    coeffs : CoefficientSet
+        The aerodynamic coefficients of the trim.
+    model : mujoco.MjModel, optional
+        Free-flying model (default the packaged hawkmoth; it must match the
+        morphology of the averaged trim).
+    relative_step : float, default 1e-4
+        Finite-difference step of the monodromy (scaled state units).
+
+    Returns
+    -------
+    StabilityResult
+        ``result`` with ``floquet`` (a dict, ``periodic_trim`` included) and
+        ``orbit``.
+
+    Raises
+    ------
+    InputError
+        For a model without a free joint or an unconverged periodic trim
+        (the message says why).
+    """
     from dataclasses import replace
 
     from mjflap.flight.floquet import floquet  # MuJoCo: imported only here
@@ -432,8 +673,21 @@ def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
 
 
 def require_free_model(model, what: str = "stability") -> None:
-    """Raise a clear :class:`InputError` (before anything is simulated) unless
-    ``model`` has the free joint the periodic trim and Floquet analysis need."""
+    """Check, before anything is simulated, that the Floquet analysis can run.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model to fly.
+    what : str, default "stability"
+        The caller, for the message.
+
+    Raises
+    ------
+    InputError
+        Unless ``model`` has the free joint the periodic trim and Floquet
+        analysis need (the message suggests ``--no-floquet``).
+    """
     from mjflap.flight.body_state import free_root
 
     try:
@@ -444,12 +698,29 @@ def require_free_model(model, what: str = "stability") -> None:
 
 def verification_flight(result: StabilityResult, wingbeats: int = 5, attach=None
                         ) -> StabilityResult:
-    """``result`` with ``floquet["verification_flight"]``: ``wingbeats`` wingbeats
-    flown in MuJoCo from the periodic orbit (no perturbation), the deviation
-    from the orbit per wingbeat (:class:`mjflap.flight.floquet.Flight`).
+    """Fly from the periodic orbit in MuJoCo and report the deviation per wingbeat.
 
-    attach: optional callable ``attach(sim)`` returning a context manager
-    entered around the run (the CLI's ``--log`` flight log)."""
+    Parameters
+    ----------
+    result : StabilityResult
+        With the periodic orbit (:func:`with_floquet`).
+    wingbeats : int, default 5
+        Wingbeats to fly (no perturbation).
+    attach : callable, optional
+        ``attach(sim)`` returning a context manager entered around the run
+        (the CLI's ``--log`` flight log).
+
+    Returns
+    -------
+    StabilityResult
+        ``result`` with ``floquet["verification_flight"]``
+        (:meth:`mjflap.flight.floquet.Flight.to_dict`).
+
+    Raises
+    ------
+    InputError
+        Without the orbit, or for a bad ``wingbeats``.
+    """
     import contextlib
     from dataclasses import replace
 
