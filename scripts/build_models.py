@@ -6,6 +6,8 @@ checked by tests/test_model.py) so that an installed wheel uses the same file.
 
     python scripts/build_models.py            # write models/hawkmoth.xml and its mirror
     python scripts/build_models.py --check    # exit 1 if the committed file is stale
+    python scripts/build_models.py --quick    # --check, and build + check the bumblebee
+                                              # in memory (writes nothing; for CI)
     python scripts/build_models.py --bumblebee out/bumblebee.xml   # another insect
 
 The bumblebee shows that any Morphology builds; it is illustrative (see
@@ -46,12 +48,18 @@ def _mirror(check: bool) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="only compare, do not write")
+    parser.add_argument("--quick", action="store_true", help="as --check, plus the bumblebee "
+                        "built and checked in memory: writes nothing")
     parser.add_argument("--output", type=Path, default=REPO_MODELS / "hawkmoth.xml",
                         help="where to write the hawkmoth (default: models/hawkmoth.xml; the "
                              "packaged mirror is written beside it when this is the default)")
     parser.add_argument("--bumblebee", type=Path, default=None,
                         help="also write the illustrative bumblebee model here")
     args = parser.parse_args(argv)
+    if args.quick:
+        if args.bumblebee is not None:
+            parser.error("--quick writes nothing; drop --bumblebee")
+        args.check = True
 
     xml = build_xml(hawkmoth_morphology())
     check_model(mujoco.MjModel.from_xml_string(xml))
@@ -69,6 +77,9 @@ def main(argv: list[str] | None = None) -> int:
         if _mirror(args.check):
             return 1
         print(f"{PACKAGED_MODELS} {'matches' if args.check else 'mirrors'} {REPO_MODELS}")
+    if args.quick:
+        check_model(mujoco.MjModel.from_xml_string(build_xml(bumblebee_morphology())))
+        print("bumblebee builds and checks (not written)")
     if args.bumblebee is not None:
         bee = build_xml(bumblebee_morphology())
         check_model(mujoco.MjModel.from_xml_string(bee))

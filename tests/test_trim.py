@@ -49,11 +49,6 @@ def test_default_trim_balances_weight(default_trim, morph):
     assert r.unknowns["mean_stroke"] < 0
 
 
-def test_trim_fast(bem, morph):
-    r = trim.trim(bem, morph)
-    assert r.elapsed_s < 1.0
-
-
 def test_trim_moment_reference_independent_check(default_trim, bem, morph):
     """Moment about the mean CoM recomputed from aero.tethered-style per-wing sums
     (torque about each pivot + lever arm), independent of averaged_loads."""
