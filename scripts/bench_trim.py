@@ -6,8 +6,8 @@ trim in MuJoCo plus its Floquet analysis <= 60 s. Each figure is also given as
 a ratio to a baseline measured in the same run, so that it can be compared
 across machines: the trim against one wingbeat-averaged load evaluation
 (``averaged_loads`` at the same samples, kinematics rebuilt as in the trim),
-the periodic trim and the Floquet analysis against one simulated wingbeat of
-the same orbit.
+the periodic trim and the Floquet analysis against one evaluation of the
+orbit's one-wingbeat map (median of five).
 
     python scripts/bench_trim.py            # bem and ciqsm-musca, 5 repeats
     python scripts/bench_trim.py --json     # the same as JSON
@@ -67,17 +67,22 @@ def bench_averaged(cs, repeats: int) -> tuple[dict, trim.TrimResult]:
 
 def bench_periodic(cs, averaged: trim.TrimResult, quick: bool) -> dict:
     """Periodic trim (shooting in MuJoCo) + Floquet analysis, from the averaged trim,
-    against one simulated wingbeat of the orbit."""
+    against one evaluation of the orbit's one-wingbeat map."""
     settings = {"max_iterations": 1, "max_passes": 1} if quick else {}
     t0 = time.perf_counter()
     po = orbit.periodic_trim(cs, averaged=averaged, **settings)
     t1 = time.perf_counter()
     fl = floquet.floquet(po, allow_unconverged=quick)
     t2 = time.perf_counter()
-    floquet.fly(po, 1)  # warm
-    t3 = time.perf_counter()
-    floquet.fly(po, 1)
-    t_beat = time.perf_counter() - t3
+    shooter = po.shooter()  # the one-wingbeat map the solve and the monodromy evaluate
+    sim = shooter.simulation(po.frequency, po.mean_stroke)
+    shooter.run(sim, po.start)  # warm
+    beats = []
+    for _ in range(5):
+        t3 = time.perf_counter()
+        shooter.run(sim, po.start)
+        beats.append(time.perf_counter() - t3)
+    t_beat = statistics.median(beats)
     worst = max(abs(v) / orbit.TOLERANCES[k] for k, v in po.residuals.items())
     return {"periodic_trim_s": t1 - t0, "floquet_s": t2 - t1, "total_s": t2 - t0,
             "total_target_s": PERIODIC_TARGET_S, "wingbeat_s": t_beat,
