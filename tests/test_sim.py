@@ -16,6 +16,7 @@ from mjflap.core.wing import hawkmoth_planform
 from mjflap.errors import InputError, SimulationError
 from mjflap.sim import model as M
 from mjflap.sim.kernel import W_VEC, run_steps, step_kernel
+from mjflap.sim.morphology import M_MAP, hawkmoth_morphology
 from mjflap.sim.simulation import Simulation, held_model, load_simulation
 from mjflap.sim.trajectory import Trajectory, load_trajectory
 
@@ -190,7 +191,7 @@ def held_run():
 def test_held_mean_force_equals_standalone_tethered(held_run):
     sim, traj, sel, _, _ = held_run
     _, res = aero.tethered(sim.coeffs, sim.kinematics, samples=2000)
-    expected = M.M_MAP @ res.force.mean(0)
+    expected = M_MAP @ res.force.mean(0)
     got = traj.total_force[sel].mean(0)
     err = np.linalg.norm(got - expected) / np.linalg.norm(expected)
     assert err <= 5e-3, (got, expected, err)
@@ -202,7 +203,7 @@ def test_held_mean_force_default_integrator():
     traj = sim.run(4)
     sel = traj.window(sim.kinematics.period, 4 * sim.kinematics.period)
     _, res = aero.tethered(sim.coeffs, sim.kinematics, samples=2000)
-    expected = M.M_MAP @ res.force.mean(0)
+    expected = M_MAP @ res.force.mean(0)
     got = traj.total_force[sel].mean(0)
     assert np.linalg.norm(got - expected) <= 5e-3 * np.linalg.norm(expected)
 
@@ -271,7 +272,7 @@ def test_free_body_acceleration_matches_mean_force_minus_weight():
 
 
 def test_model_missing_elements_are_listed():
-    spec = M.build_spec(M.hawkmoth_morphology())
+    spec = M.build_spec(hawkmoth_morphology())
     spec.delete(spec.site("pivot_left"))
     spec.delete(spec.actuator("pitch_right_ff"))
     spec.delete(spec.key("hover"))  # its ctrl no longer fits
@@ -325,7 +326,7 @@ def test_coefficient_sets_are_selectable(tmp_path):
         traj = sim.run(1)
         forces[spec] = traj.total_force.mean(0)
         _, res = aero.tethered(sim.coeffs, sim.kinematics)
-        ref = M.M_MAP @ res.force.mean(0)
+        ref = M_MAP @ res.force.mean(0)
         assert np.linalg.norm(forces[spec] - ref) <= 2e-2 * np.linalg.norm(ref)
     assert np.linalg.norm(forces["bem"] - forces["ciqsm-musca"]) > 1e-4
 
@@ -642,8 +643,7 @@ def test_set_state_equals_the_priming_callers_wrote_by_hand(with_qacc):
 
 def test_windy_flight_log_replays_bit_identically(tmp_path):
     """The flight log reads the wind off ``sim.wind``: a windy flight replays exactly."""
-    from mjflap.logs import replay
-    from mjflap.logs import FlightLog
+    from mjflap.logs import FlightLog, replay
 
     sim = load_simulation(wind=(0.2, 0.0, -0.1))
     np.testing.assert_array_equal(sim.wind, [0.2, 0.0, -0.1])

@@ -2,10 +2,15 @@
 
 Modules in data-path order (Nakata, Liu & Bomphrey 2015 for the equations):
 
+* :mod:`mjflap.sim.morphology` -- what the insect is, MuJoCo-free:
+  :class:`Morphology` (masses, body size, planform, pivots, stroke plane), the
+  hawkmoth and bumblebee presets, mass properties, and the
+  :class:`BodyGeometry` the averaged trim balances;
 * :mod:`mjflap.sim.model` -- the insect as an MJCF model, built from a
   :class:`Morphology` (body, stroke-plane and wing bodies; wing body frame =
   the eq 2.1 wing frame, joint angles = phi, theta, alpha); the committed
-  ``hawkmoth.xml`` is its output;
+  ``hawkmoth.xml`` is its output; :func:`geometry_from_model` reads a model
+  back into a :class:`BodyGeometry`;
 * :mod:`mjflap.sim.actuation` -- servos that make the hinges track prescribed
   eq 2.1 kinematics (position + velocity servo + inverse-dynamics
   feedforward), the Fourier series evaluated by one compiled function;
@@ -30,15 +35,19 @@ feeds it MuJoCo's state and applies its loads.
 from mjflap._lazy import exports
 
 __all__, __getattr__, __dir__ = exports(__name__, {
+    # morphology (MuJoCo-free: what the insect is)
+    "Morphology": "mjflap.sim.morphology",
+    "hawkmoth_morphology": "mjflap.sim.morphology",
+    "bumblebee_morphology": "mjflap.sim.morphology",
+    "BodyGeometry": "mjflap.sim.morphology",
+    "body_geometry": "mjflap.sim.morphology",
     # model (the insect as MJCF)
+    "geometry_from_model": "mjflap.sim.model",
     "DEFAULT_MODEL_PATH": "mjflap.sim.model",
-    "Morphology": "mjflap.sim.model",
     "air_properties": "mjflap.sim.model",
     "build_spec": "mjflap.sim.model",
     "build_xml": "mjflap.sim.model",
-    "bumblebee_morphology": "mjflap.sim.model",
     "check_model": "mjflap.sim.model",
-    "hawkmoth_morphology": "mjflap.sim.model",
     "load_model": "mjflap.sim.model",
     # actuation
     "Actuation": "mjflap.sim.actuation",

@@ -682,7 +682,8 @@ def held_model(model_path: str | Path | None = None) -> mujoco.MjModel:
     InputError
         If the file is missing or MuJoCo cannot load it.
     """
-    from mjflap.sim.model import build_spec, hawkmoth_morphology
+    from mjflap.sim.model import build_spec
+    from mjflap.sim.morphology import hawkmoth_morphology
 
     if model_path is None:
         spec = build_spec(hawkmoth_morphology(), free=False)
