@@ -174,21 +174,14 @@ class _Shooter:
 
     def start(self, sim: Simulation, st: OrbitStart, psi: float = 0.0) -> None:
         """Reset ``sim`` and put it on ``st`` (accelerations primed, see module doc)."""
-        m, d = sim.model, sim.data
+        d = sim.data
         sim.reset()
         set_body_state(d, st.body, st.position, psi, self.qadr, self.vadr)
         act = sim.actuation
-        d.qpos[act.qpos_adr] += st.wing_qpos_offset
-        d.qvel[act.dof_adr] += st.wing_qvel_offset
-        d.xfrc_applied[:] = 0.0
-        mujoco.mj_forward(m, d)
-        for _ in range(2):  # loads consistent with the accelerations (as Simulation.reset)
-            sim.injector.prime()
-            sim.injector.compute(0.0)
-            mujoco.mj_forward(m, d)
-        if st.qacc is not None:
-            d.qacc[:] = st.qacc
-        sim.injector.prime()
+        qpos, qvel = d.qpos.copy(), d.qvel.copy()
+        qpos[act.qpos_adr] += st.wing_qpos_offset
+        qvel[act.dof_adr] += st.wing_qvel_offset
+        sim.set_state(qpos=qpos, qvel=qvel, time=0.0, qacc=st.qacc)
 
     def run(self, sim: Simulation, st: OrbitStart, beats: int = 1) -> _Beats:
         """Fly ``beats`` wingbeats from ``st``; the states at each wingbeat start
@@ -351,7 +344,8 @@ class PeriodicTrim:
         sh = self.shooter()
         sim = sh.simulation(self.frequency, self.mean_stroke, record_every=record_every,
                             cache=False)
-        sim.observers = tuple(observers)
+        for ob in observers:
+            sim.add_observer(ob)
         delta = perturbation_vector(perturbation)
         sh.start(sim, self.start.with_body(self.start.body + delta))
         return sim
