@@ -438,6 +438,14 @@ def cmd_fly(args: argparse.Namespace) -> int:
             sys.stderr.write("\n")
         sys.stderr.flush()
 
+    # the rows stream through a bounded window unless --save keeps them all
+    # (mjflap.sim.trajectory.FlightSummary: running sums of what is reported)
+    from mjflap.sim.trajectory import FlightSummary
+
+    sim.keep_trajectory = bool(args.save)
+    _check_flight_size(args, sim)  # before --log creates its file
+    summary = FlightSummary(sim, orbit.steps_per_wingbeat if orbit is not None else None)
+    sim.add_observer(summary)
     t0 = time.perf_counter()
     with flight_log(args, sim):  # --log (flight log block)
         traj = sim.run(args.wingbeats, progress=bar if show else None)
@@ -447,23 +455,23 @@ def cmd_fly(args: argparse.Namespace) -> int:
     pos, vel = sim.body_state()
     out = {
         "wingbeats": args.wingbeats,
-        "steps": len(traj),
+        "steps": summary.steps,
         "sim_time_s": float(sim.data.time),
         "wall_time_s": wall,
         "kinematics": sim.kinematics.name,
         "coefficients": sim.coeffs.name,
         "fixed_body": sim.fixed_body,
         "wind_m_s": list(args.wind),
-        "tracking_rms_deg": float(np.degrees(np.sqrt(np.mean(traj.tracking_error ** 2)))),
-        "mean_aero_force_N": traj.total_force.mean(0).tolist(),
-        "mean_aero_power_W": float(traj.power.sum(1).mean()),
+        "tracking_rms_deg": float(np.degrees(summary.tracking_rms)),
+        "mean_aero_force_N": summary.mean_force.tolist(),
+        "mean_aero_power_W": summary.mean_power,
         "final_body_position_m": pos.tolist(),
         "final_body_velocity_m_s": vel.tolist(),
     }
     if args.save:
         out["trajectory"] = args.save
     if orbit is not None:
-        _report_from_trim(args, out, orbit, sim, traj, delta)
+        _report_from_trim(args, out, orbit, sim, summary, delta)
     if args.json:
         print(json.dumps(out, indent=1))
     else:
@@ -505,10 +513,57 @@ def _trimmed_simulation(args: argparse.Namespace):
     return orbit, orbit.simulation(delta), perturbation_vector(delta)
 
 
-def _report_from_trim(args, out: dict, orbit, sim, traj, delta) -> None:
-    from mjflap.flight import floquet
+def _check_flight_size(args: argparse.Namespace, sim) -> None:
+    """Refuse up front a flight whose --save trajectory cannot fit in memory or
+    whose --log cannot fit on the disk (the streamed flight itself runs in
+    bounded memory)."""
+    import math
+    import shutil
+    from pathlib import Path
 
-    flight = floquet.flight_from_trajectory(orbit, sim, traj, delta)
+    from mjflap.errors import InputError
+
+    if not (math.isfinite(args.wingbeats) and args.wingbeats > 0):
+        return  # Simulation.run says why
+    steps = round(args.wingbeats * sim.steps_per_wingbeat)
+    if args.save:
+        need = 2 * steps / sim.record_every * 8 * (sim.layout["act"].stop + 1)
+        avail = _available_memory()
+        if avail is not None and need > avail:
+            raise InputError(f"--save {args.save}: keeping {args.wingbeats:g} wingbeats "
+                             f"({steps} steps) needs ~{need / 2**30:.3g} GiB of memory, "
+                             f"{avail / 2**30:.3g} GiB available; fly fewer wingbeats or drop "
+                             "--save (a --log streams the flight in bounded memory)")
+    if getattr(args, "log", None) and args.log_every >= 1:
+        from mjflap.logs.channels import logged_bytes_per_step
+
+        folder = Path(args.log).resolve().parent
+        if folder.is_dir():
+            need = steps / args.log_every * logged_bytes_per_step(sim.model)
+            free = shutil.disk_usage(folder).free
+            if need > free:
+                raise InputError(f"--log {args.log}: {args.wingbeats:g} wingbeats need at "
+                                 f"least {need / 1e9:.3g} GB, {free / 1e9:.3g} GB free in "
+                                 f"{folder}; fly fewer wingbeats or raise --log-every")
+
+
+def _available_memory() -> int | None:
+    """MemAvailable [bytes] of /proc/meminfo (None where there is none)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def _report_from_trim(args, out: dict, orbit, sim, summary, delta) -> None:
+    from mjflap.flight import floquet
+    from mjflap.flight.body_state import perturbation_vector
+
+    flight = floquet.flight_of(orbit, *summary.wingbeat_states(sim), perturbation_vector(delta))
     out["from_trim"] = {"periodic_trim": orbit.to_dict(), **flight.to_dict()}
     if args.perturb_plot:
         fl = floquet.floquet(orbit)

@@ -36,7 +36,8 @@ if TYPE_CHECKING:
     import mujoco
 
 __all__ = ["AERO_FIELDS", "AERO_TERMS", "BODY_FIELDS", "CDR_HEADER", "SCHEMA_PACKAGE",
-           "ChannelSpec", "layout_key", "numeric_channels", "parse_ros2msg", "row_layout"]
+           "ChannelSpec", "layout_key", "logged_bytes_per_step", "numeric_channels",
+           "parse_ros2msg", "row_layout"]
 
 #: CDR little-endian encapsulation header, options 0 (first 4 bytes of a message)
 CDR_HEADER = b"\x00\x01\x00\x00"
@@ -252,3 +253,24 @@ def layout_key(layout: dict[str, slice]) -> tuple:
         Sorted ``(name, start, stop)`` triples.
     """
     return tuple(sorted((k, s.start, s.stop) for k, s in layout.items()))
+
+
+def logged_bytes_per_step(model: mujoco.MjModel) -> int:
+    """Bytes a flight log of ``model`` takes per logged step, at least.
+
+    The numeric channels' message records (31-byte MCAP header and the CDR
+    message) and their message index entries (16 bytes); the Foxglove frames
+    and chunk headers come on top. Used to refuse a flight whose log cannot
+    fit on the disk before it starts.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The simulated model.
+
+    Returns
+    -------
+    int
+        A lower bound [bytes].
+    """
+    return sum(31 + spec.message_size + 16 for spec in numeric_channels(model))

@@ -11,7 +11,8 @@ preallocated buffer:
    the row, :class:`mjflap.logs.ChannelSpec` order) with unaligned 8-byte
    stores;
 2. every ``scene_every``-th row, the Foxglove ``/tf`` and ``/scene/forces``
-   JSON, filled into fixed-width templates (:func:`compile_template`; the
+   JSON (official schemas; a frame that would hold a non-finite number
+   stops the Foxglove stream instead), filled into fixed-width templates (:func:`compile_template`; the
    texts are in :mod:`mjflap.logs.foxglove`), with the body poses from
    ``mj_kinematics`` called from the compiled code through
    :func:`mjflap.sim.libmujoco.call_void_pp` (the low-level libmujoco bridge);
@@ -89,7 +90,8 @@ def _put_int(out, p, v):  # pragma: no cover - compiled
 @njit(inline="always")
 def _put_float(out, p, x):  # pragma: no cover - compiled
     """``x`` as a JSON number in FLOAT_WIDTH (16) characters: ' -1.23456789e-005'
-    style (9 significant digits, space padded); non-finite values as 0."""
+    style (9 significant digits, space padded); |x| < 1e-300 as 0. Callers
+    never pass a non-finite ``x`` (:func:`encode_chunk` stops the stream)."""
     for j in range(16):
         out[p + j] = 32
     if not math.isfinite(x) or abs(x) < 1e-300:
@@ -170,7 +172,7 @@ def _fill(out, p, tmpl, slots, meta, which, vals):  # pragma: no cover - compile
 @njit(nogil=True)
 def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl, slots,
                  meta, kin, kq, kxpos, kxquat, kxipos, pre, fscale, out, idx_t, idx_o,
-                 idx_n):  # pragma: no cover - compiled
+                 idx_n, fox):  # pragma: no cover - compiled
     """Every message of one chunk into out[start:], then its message indexes.
 
     Parameters
@@ -212,6 +214,11 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
         Message index scratch: log times [ns], offsets from ``start``.
     idx_n : ndarray of int64, shape (C + 3,)
         Messages per channel (set).
+    fox : ndarray of int64, shape (2,)
+        Foxglove stream state, updated: ``fox[0]`` 0 while streaming, 1 once
+        stopped; ``fox[1]`` the log time [ns] of the first frame that held a
+        non-finite number (not written: the official schemas allow finite
+        numbers only; no Foxglove message follows it).
 
     Returns
     -------
@@ -229,6 +236,7 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
     v = np.empty(1)
     vu = v.view(np.uint64)
     vals = np.zeros(64)
+    vf = np.zeros(64)
     for c in range(nc + 3):
         idx_n[c] = 0
     p = start
@@ -240,7 +248,7 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
         if i == 0:
             t_lo = t
         t_hi = max(t_hi, t)
-        if i == 0 and scene_every > 0:  # the model once per chunk (frame-locked entities)
+        if i == 0 and scene_every > 0 and fox[0] == 0:  # the model once per chunk (frame-locked entities)
             c = nc + 2
             size = meta[2, 1]
             _put_header(out, p, cids[c], seq[c], t, size)
@@ -282,7 +290,7 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
             idx_n[c] += 1
             seq[c] += 1
             p = q + 8 * w
-        if scene_every > 0 and (k0 + i) % scene_every == 0:
+        if scene_every > 0 and fox[0] == 0 and (k0 + i) % scene_every == 0:
             # poses: thorax (world), wings relative to the thorax, wing coms
             px = np.empty((3, 3))
             qx = np.empty((3, 4))
@@ -337,17 +345,8 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
                 vals[o + 6] = aw * by - ax * bz + ay * bw + az * bx
                 vals[o + 7] = aw * bz + ax * by - ay * bx + az * bw
                 vals[o + 8] = aw * bw - ax * bx - ay * by - az * bz
-            c = nc
-            size = meta[0, 1]
-            _put_header(out, p, cids[c], seq[c], t, size)
-            _fill(out, p + _MSG_HEADER, tmpl, slots, meta, 0, vals)
-            idx_t[c, idx_n[c]] = t
-            idx_o[c, idx_n[c]] = p - start
-            idx_n[c] += 1
-            seq[c] += 1
-            p += _MSG_HEADER + size
             # /scene/forces: one arrow per wing from its com along its force
-            vals[0], vals[1] = sec, nsec
+            vf[0], vf[1] = sec, nsec
             for s in range(2):
                 o = 2 + 9 * s
                 fx = rows[i, lcol + lw * s]
@@ -363,14 +362,33 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
                     qn = math.sqrt(qw * qw + qxx * qxx + qy * qy + qz * qz)
                     qw, qxx, qy, qz = qw / qn, qxx / qn, qy / qn, qz / qn
                 length = norm * fscale
-                vals[o], vals[o + 1], vals[o + 2] = com[s, 0], com[s, 1], com[s, 2]
-                vals[o + 3], vals[o + 4], vals[o + 5], vals[o + 6] = qxx, qy, qz, qw
-                vals[o + 7] = 0.8 * length
-                vals[o + 8] = 0.2 * length
+                vf[o], vf[o + 1], vf[o + 2] = com[s, 0], com[s, 1], com[s, 2]
+                vf[o + 3], vf[o + 4], vf[o + 5], vf[o + 6] = qxx, qy, qz, qw
+                vf[o + 7] = 0.8 * length
+                vf[o + 8] = 0.2 * length
+            # a non-finite number is never written: the stream stops here
+            bad = False
+            for j in range(27):
+                bad = bad or not math.isfinite(vals[j])
+            for j in range(20):
+                bad = bad or not math.isfinite(vf[j])
+            if bad:
+                fox[0] = 1
+                fox[1] = t
+                continue
+            c = nc
+            size = meta[0, 1]
+            _put_header(out, p, cids[c], seq[c], t, size)
+            _fill(out, p + _MSG_HEADER, tmpl, slots, meta, 0, vals)
+            idx_t[c, idx_n[c]] = t
+            idx_o[c, idx_n[c]] = p - start
+            idx_n[c] += 1
+            seq[c] += 1
+            p += _MSG_HEADER + size
             c = nc + 1
             size = meta[1, 1]
             _put_header(out, p, cids[c], seq[c], t, size)
-            _fill(out, p + _MSG_HEADER, tmpl, slots, meta, 1, vals)
+            _fill(out, p + _MSG_HEADER, tmpl, slots, meta, 1, vf)
             idx_t[c, idx_n[c]] = t
             idx_o[c, idx_n[c]] = p - start
             idx_n[c] += 1

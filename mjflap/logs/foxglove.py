@@ -15,95 +15,68 @@ shows the flight in 3D without an extension:
 The per-frame messages are written by the compiled encoder
 (:mod:`mjflap.logs.encoder`) from the fixed-width templates built here
 (:func:`frame_transforms_template`, :func:`force_arrows_template`,
-:func:`scene_model_template`); the JSON Schemas are
-:data:`FRAME_TRANSFORMS_SCHEMA` and :data:`SCENE_UPDATE_SCHEMA`.
+:func:`scene_model_template`). The schema records hold the official JSON
+Schemas verbatim (:func:`official_schema`: the ``@foxglove/schemas`` 2.1.0
+``jsonschema`` export, vendored in ``mjflap/data/foxglove`` with its MIT
+licence), and every message validates against them (tested with a JSON
+Schema validator on every message of a real log). Those schemas allow only
+finite numbers; a non-finite value is never written as a number: the
+encoder stops the Foxglove stream at the first frame that would hold one
+and the log records when (:class:`mjflap.logs.FlightLog`, metadata
+``foxglove_stream``); the numeric channels keep every value bit for bit.
 """
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from mjflap.errors import InputError
 from mjflap.logs.encoder import FLOAT_SLOT as F
 from mjflap.logs.encoder import INT_SLOT as I
 from mjflap.sim.model import SIDES, THORAX, WING_BODIES
 
-__all__ = ["FRAME_TRANSFORMS_SCHEMA", "SCENE_UPDATE_SCHEMA", "WING_COLOR",
-           "force_arrows_template", "frame_transforms_template", "model_scene_entities",
-           "quaternion_x_to", "scene_model_template"]
+__all__ = ["FRAME_TRANSFORMS_SCHEMA", "SCENE_UPDATE_SCHEMA", "SCHEMA_DIR", "TF_BODIES",
+           "WING_COLOR", "force_arrows_template", "frame_transforms_template",
+           "model_scene_entities", "official_schema", "quaternion_x_to",
+           "scene_model_template"]
 
 # --------------------------------------------------------------------------
-# JSON Schemas of the published foxglove.* message types
+# The official JSON Schemas of the foxglove.* message types
 # --------------------------------------------------------------------------
 
-
-def _obj(title: str, props: dict, description: str = "") -> dict:
-    return {"title": title, "description": description, "type": "object", "properties": props}
-
-
-_NUM = {"type": "number"}
-_TIME = {"type": "object", "title": "time", "properties": {
-    "sec": {"type": "integer", "minimum": 0},
-    "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-_DURATION = {"type": "object", "title": "duration", "properties": {
-    "sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0,
-                                         "maximum": 999999999}}}
-_VEC3 = _obj("foxglove.Vector3", {"x": _NUM, "y": _NUM, "z": _NUM}, "A vector in 3D space")
-_POINT3 = _obj("foxglove.Point3", {"x": _NUM, "y": _NUM, "z": _NUM}, "A point in 3D space")
-_QUAT = _obj("foxglove.Quaternion", {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM},
-             "A quaternion (x, y, z, w)")
-_POSE = _obj("foxglove.Pose", {"position": _VEC3, "orientation": _QUAT},
-             "A position and orientation in 3D space")
-_COLOR = _obj("foxglove.Color", {"r": _NUM, "g": _NUM, "b": _NUM, "a": _NUM},
-              "A color in RGBA format, components in [0, 1]")
+#: Where the official schemas lie (vendored verbatim from the npm package
+#: ``@foxglove/schemas`` 2.1.0, MIT; provenance in ``SOURCE.json`` beside them)
+SCHEMA_DIR = Path(__file__).resolve().parents[1] / "data" / "foxglove"
 
 
-def _arr(item: dict) -> dict:
-    return {"type": "array", "items": item}
+def official_schema(name: str) -> bytes:
+    """The official JSON Schema of a Foxglove message type, byte for byte.
+
+    The bytes are ``JSON.stringify`` of the ``@foxglove/schemas`` 2.1.0
+    ``jsonschema`` export (vendored in ``mjflap/data/foxglove``, tested
+    against the package); the log's schema records hold exactly these bytes.
+
+    Parameters
+    ----------
+    name : str
+        Message type, ``"foxglove.FrameTransforms"`` or ``"foxglove.SceneUpdate"``.
+
+    Returns
+    -------
+    bytes
+        The schema (compact JSON, UTF-8).
+    """
+    return (SCHEMA_DIR / f"{name}.json").read_bytes()
 
 
-_FRAME_TRANSFORM = _obj("foxglove.FrameTransform", {
-    "timestamp": _TIME, "parent_frame_id": {"type": "string"},
-    "child_frame_id": {"type": "string"}, "translation": _VEC3, "rotation": _QUAT},
-    "A transform between two reference frames in 3D space")
-FRAME_TRANSFORMS_SCHEMA = _obj("foxglove.FrameTransforms",
-                               {"transforms": _arr(_FRAME_TRANSFORM)},
-                               "An array of FrameTransform messages")
-_ARROW = _obj("foxglove.ArrowPrimitive", {
-    "pose": _POSE, "shaft_length": _NUM, "shaft_diameter": _NUM, "head_length": _NUM,
-    "head_diameter": _NUM, "color": _COLOR}, "A primitive representing an arrow")
-_CUBE = _obj("foxglove.CubePrimitive", {"pose": _POSE, "size": _VEC3, "color": _COLOR},
-             "A primitive representing a cube or rectangular prism")
-_SPHERE = _obj("foxglove.SpherePrimitive", {"pose": _POSE, "size": _VEC3, "color": _COLOR},
-               "A primitive representing a sphere or ellipsoid")
-_CYLINDER = _obj("foxglove.CylinderPrimitive", {
-    "pose": _POSE, "size": _VEC3, "bottom_scale": _NUM, "top_scale": _NUM, "color": _COLOR},
-    "A primitive representing a cylinder, elliptic cylinder, or truncated cone")
-_TRIANGLES = _obj("foxglove.TriangleListPrimitive", {
-    "pose": _POSE, "points": _arr(_POINT3), "color": _COLOR, "colors": _arr(_COLOR),
-    "indices": _arr({"type": "integer", "minimum": 0})},
-    "A primitive representing a set of triangles or a surface tiled by triangles")
-_KEYVALUE = _obj("foxglove.KeyValuePair", {"key": {"type": "string"},
-                                           "value": {"type": "string"}},
-                 "A key with its associated value")
-_ENTITY = _obj("foxglove.SceneEntity", {
-    "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
-    "lifetime": _DURATION, "frame_locked": {"type": "boolean"},
-    "metadata": _arr(_KEYVALUE), "arrows": _arr(_ARROW), "cubes": _arr(_CUBE),
-    "spheres": _arr(_SPHERE), "cylinders": _arr(_CYLINDER), "lines": _arr({"type": "object"}),
-    "triangles": _arr(_TRIANGLES), "texts": _arr({"type": "object"}),
-    "models": _arr({"type": "object"})},
-    "A visual element in a 3D scene. An entity may be composed of multiple primitives which "
-    "all share the same frame of reference.")
-_DELETION = _obj("foxglove.SceneEntityDeletion", {
-    "timestamp": _TIME, "type": {"title": "foxglove.SceneEntityDeletionType", "oneOf": [
-        {"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}]},
-    "id": {"type": "string"}}, "Command to remove previously published entities")
-SCENE_UPDATE_SCHEMA = _obj("foxglove.SceneUpdate", {"deletions": _arr(_DELETION),
-                                                    "entities": _arr(_ENTITY)},
-                           "An update to the entities displayed in a 3D scene")
+#: The official ``foxglove.FrameTransforms`` JSON Schema (``/tf``), parsed
+FRAME_TRANSFORMS_SCHEMA = json.loads(official_schema("foxglove.FrameTransforms"))
+#: The official ``foxglove.SceneUpdate`` JSON Schema (``/scene/*``), parsed
+SCENE_UPDATE_SCHEMA = json.loads(official_schema("foxglove.SceneUpdate"))
 
 
 def _stamp(t_ns: int) -> dict:
@@ -149,13 +122,83 @@ def quaternion_x_to(v: np.ndarray) -> tuple[float, float, float, float]:
     return tuple(float(x) for x in q)
 
 
+#: The bodies ``/tf`` carries (their frames): the thorax in the world, the
+#: wings in the thorax frame; ``/scene/model`` draws in these frames only
+TF_BODIES = (THORAX, *(WING_BODIES[s] for s in SIDES))
+
+
+def _carrier(model: mujoco.MjModel, b: int, carried: set[int]) -> int:
+    """The carried body whose frame body ``b`` moves with (b itself, or an
+    ancestor welded to it without joints in between); -1 when there is none."""
+    while b not in carried:
+        if b == 0 or model.body_jntnum[b]:
+            return -1
+        b = int(model.body_parentid[b])
+    return b
+
+
+def _welded_pose(model: mujoco.MjModel, b: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (position [m], quaternion w x y z) of body ``b`` in the frame of its
+    welded ancestor ``c`` (the static chain of body_pos / body_quat)."""
+    pos, quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+    while b != c:
+        p = np.zeros(3)
+        mujoco.mju_rotVecQuat(p, pos, model.body_quat[b])
+        pos = model.body_pos[b] + p
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, model.body_quat[b], quat)
+        quat = q
+        b = int(model.body_parentid[b])
+    return pos, quat
+
+
+def _primitive(model: mujoco.MjModel, g: int, pose: dict) -> tuple[str, dict] | None:
+    """Geom ``g`` as a Foxglove primitive: (entity field, primitive), or None."""
+    typ = mujoco.mjtGeom(int(model.geom_type[g]))
+    size = model.geom_size[g]
+    mat = model.geom_matid[g]
+    rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
+    color = {"r": float(rgba[0]), "g": float(rgba[1]), "b": float(rgba[2]),
+             "a": float(max(rgba[3], 0.3))}
+    T = mujoco.mjtGeom
+    if typ in (T.mjGEOM_ELLIPSOID, T.mjGEOM_SPHERE):
+        s = size if typ == T.mjGEOM_ELLIPSOID else np.repeat(size[0], 3)
+        return "spheres", {"pose": pose, "size": dict(zip("xyz", (2 * s).tolist(), strict=True)),
+                           "color": color}
+    if typ == T.mjGEOM_BOX:
+        return "cubes", {"pose": pose, "size": dict(zip("xyz", (2 * size).tolist(), strict=True)),
+                         "color": color}
+    if typ in (T.mjGEOM_CYLINDER, T.mjGEOM_CAPSULE):
+        return "cylinders", {"pose": pose, "size": {
+            "x": 2 * float(size[0]), "y": 2 * float(size[0]), "z": 2 * float(size[1])},
+            "bottom_scale": 1.0, "top_scale": 1.0, "color": color}
+    if typ == T.mjGEOM_MESH:
+        m = model.geom_dataid[g]
+        v0, nv = model.mesh_vertadr[m], model.mesh_vertnum[m]
+        f0, nf = model.mesh_faceadr[m], model.mesh_facenum[m]
+        # MuJoCo stores mesh vertices in the mesh frame (centred and aligned);
+        # geom_pos/quat place that frame in the body. Faces wind counter-
+        # clockwise seen from outside (MuJoCo's and Foxglove's convention)
+        verts = model.mesh_vert[v0:v0 + nv]
+        faces = model.mesh_face[f0:f0 + nf].ravel()
+        return "triangles", {
+            "pose": pose, "points": [{"x": x, "y": y, "z": z} for x, y, z in verts.tolist()],
+            "color": color, "colors": [], "indices": faces.tolist()}
+    return None
+
+
 def model_scene_entities(model: mujoco.MjModel, t_ns: int) -> list[dict]:
     """The model's bodies as Foxglove scene entities (``foxglove.SceneEntity``).
 
-    One entity per body with visible geoms (geom group < 3; thorax, wings),
-    in the body's frame (``frame_locked``, so they move with ``/tf``):
-    ellipsoids and spheres as spheres, boxes as cubes, cylinders and capsules
-    as cylinders, meshes as triangle lists.
+    One entity per body that ``/tf`` carries (:data:`TF_BODIES`: thorax,
+    wings) with visible geoms (geom group < 3), in that body's frame
+    (``frame_locked``, so they move with ``/tf``). The visible geoms of bodies
+    welded to a carried body (no joint in between) are drawn in its frame, at
+    their pose composed from ``body_pos`` / ``body_quat``; bodies that move on
+    joints of their own without a ``/tf`` frame are not drawn (the scene
+    never names a frame ``/tf`` lacks). Ellipsoids and spheres become
+    spheres, boxes cubes, cylinders and capsules cylinders, meshes triangle
+    lists.
 
     Parameters
     ----------
@@ -169,53 +212,36 @@ def model_scene_entities(model: mujoco.MjModel, t_ns: int) -> list[dict]:
     list of dict
         JSON-ready ``foxglove.SceneEntity`` objects.
     """
-    entities = []
-    data_rgba = model.geom_rgba
+    ids = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n): n for n in TF_BODIES}
+    ids.pop(-1, None)
+    carried = set(ids)
+    ents: dict[int, dict] = {}
+    for b in sorted(carried):
+        name = ids[b]
+        ents[b] = {"timestamp": _stamp(t_ns), "frame_id": name, "id": f"body/{name}",
+                   "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True, "metadata": [],
+                   "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [],
+                   "triangles": [], "texts": [], "models": []}
     for b in range(1, model.nbody):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
-        ent = {"timestamp": _stamp(t_ns), "frame_id": name, "id": f"body/{name}",
-               "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True, "metadata": [],
-               "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [],
-               "triangles": [], "texts": [], "models": []}
+        c = _carrier(model, b, carried)
+        if c < 0:
+            continue
         for g in np.flatnonzero(model.geom_bodyid == b):
             if model.geom_group[g] >= 3:  # collision / hidden geoms
                 continue
-            typ = mujoco.mjtGeom(int(model.geom_type[g]))
-            size = model.geom_size[g]
-            mat = model.geom_matid[g]
-            rgba = model.mat_rgba[mat] if mat >= 0 else data_rgba[g]
-            color = {"r": float(rgba[0]), "g": float(rgba[1]), "b": float(rgba[2]),
-                     "a": float(max(rgba[3], 0.3))}
-            pose = _pose(model.geom_pos[g].tolist(), model.geom_quat[g].tolist())
-            T = mujoco.mjtGeom
-            if typ in (T.mjGEOM_ELLIPSOID, T.mjGEOM_SPHERE):
-                s = size if typ == T.mjGEOM_ELLIPSOID else np.repeat(size[0], 3)
-                ent["spheres"].append({"pose": pose, "size": dict(zip("xyz", (2 * s).tolist(),
-                                                                      strict=True)),
-                                       "color": color})
-            elif typ == T.mjGEOM_BOX:
-                ent["cubes"].append({"pose": pose, "size": dict(zip("xyz", (2 * size).tolist(),
-                                                                    strict=True)),
-                                     "color": color})
-            elif typ in (T.mjGEOM_CYLINDER, T.mjGEOM_CAPSULE):
-                ent["cylinders"].append({"pose": pose, "size": {
-                    "x": 2 * float(size[0]), "y": 2 * float(size[0]), "z": 2 * float(size[1])},
-                    "bottom_scale": 1.0, "top_scale": 1.0, "color": color})
-            elif typ == T.mjGEOM_MESH:
-                m = model.geom_dataid[g]
-                v0, nv = model.mesh_vertadr[m], model.mesh_vertnum[m]
-                f0, nf = model.mesh_faceadr[m], model.mesh_facenum[m]
-                # MuJoCo stores mesh vertices in the mesh frame (centred and
-                # aligned); geom_pos/quat place that frame in the body
-                verts = model.mesh_vert[v0:v0 + nv]
-                faces = model.mesh_face[f0:f0 + nf].ravel()
-                ent["triangles"].append({
-                    "pose": pose,
-                    "points": [{"x": x, "y": y, "z": z} for x, y, z in verts.tolist()],
-                    "color": color, "colors": [], "indices": faces.tolist()})
-        if any(ent[k] for k in ("spheres", "cubes", "cylinders", "triangles")):
-            entities.append(ent)
-    return entities
+            if b == c:
+                pose = _pose(model.geom_pos[g].tolist(), model.geom_quat[g].tolist())
+            else:  # welded body: the geom's pose in the carrier's frame
+                bp, bq = _welded_pose(model, b, c)
+                p, q = np.zeros(3), np.zeros(4)
+                mujoco.mju_rotVecQuat(p, model.geom_pos[g], bq)
+                mujoco.mju_mulQuat(q, bq, model.geom_quat[g])
+                pose = _pose((bp + p).tolist(), q.tolist())
+            prim = _primitive(model, g, pose)
+            if prim is not None:
+                ents[c][prim[0]].append(prim[1])
+    return [e for e in ents.values()
+            if any(e[k] for k in ("spheres", "cubes", "cylinders", "triangles"))]
 
 
 # --------------------------------------------------------------------------
@@ -293,11 +319,19 @@ def scene_model_template(model: mujoco.MjModel) -> str:
 
     Raises
     ------
+    InputError
+        A non-finite number in the model's drawn geoms (the official schema
+        allows finite numbers only).
     RuntimeError
         The marker timestamp also occurs inside the entities.
     """
     ents = model_scene_entities(model, _MARK_NS)
-    text = json.dumps({"deletions": [], "entities": ents}, separators=(",", ":"))
+    try:
+        text = json.dumps({"deletions": [], "entities": ents}, separators=(",", ":"),
+                          allow_nan=False)
+    except ValueError:
+        raise InputError("flight log /scene/model: the model's drawn geoms hold a non-finite "
+                         "number (position, size, colour or mesh vertex)") from None
     n = len(ents)
     text = text.replace('"sec":1234567890', '"sec":' + I).replace('"nsec":987654321',
                                                                    '"nsec":' + I)

@@ -82,10 +82,9 @@ from mjflap.logs.encoder import (
     pack_templates,
 )
 from mjflap.logs.foxglove import (
-    FRAME_TRANSFORMS_SCHEMA,
-    SCENE_UPDATE_SCHEMA,
     force_arrows_template,
     frame_transforms_template,
+    official_schema,
     scene_model_template,
 )
 from mjflap.logs.mcapfile import McapWriter
@@ -314,13 +313,14 @@ class FlightLog:
             sid = w.add_schema(spec.schema_name, "ros2msg", spec.ros2msg().encode())
             cids.append(w.add_channel(spec.topic, "cdr", sid, {"description": spec.description}))
         tf = w.add_schema("foxglove.FrameTransforms", "jsonschema",
-                          json.dumps(FRAME_TRANSFORMS_SCHEMA).encode())
+                          official_schema("foxglove.FrameTransforms"))
         su = w.add_schema("foxglove.SceneUpdate", "jsonschema",
-                          json.dumps(SCENE_UPDATE_SCHEMA).encode())
+                          official_schema("foxglove.SceneUpdate"))
         cids += [w.add_channel("/tf", "json", tf), w.add_channel("/scene/forces", "json", su),
                  w.add_channel("/scene/model", "json", su)]
         self._cids = np.array(cids, np.int64)
         self._seq = np.zeros(len(cids), np.int64)
+        self._fox = np.zeros(2, np.int64)  # Foxglove stream: stopped?, at [ns]
         self._tmpl, self._slots, self._meta = pack_templates((
             frame_transforms_template(), force_arrows_template(self.force_scale),
             scene_model_template(self.model)))
@@ -381,6 +381,13 @@ class FlightLog:
                 self._raise_worker_error()
             finally:
                 try:
+                    if self._fox[0]:  # the Foxglove stream stopped at a non-finite value
+                        self._writer.add_metadata("foxglove_stream", {
+                            "stopped_at_ns": str(int(self._fox[1])),
+                            "reason": "a /tf or /scene/forces frame held a non-finite number "
+                                      "(the official schemas allow finite numbers only); no "
+                                      "Foxglove message from this time on, the numeric "
+                                      "channels hold every value"})
                     self._writer.finish()
                 finally:
                     self._file.close()
@@ -462,10 +469,10 @@ class FlightLog:
         if first >= stop:
             return
         e = sim.record_every
-        rec = sim.recorded(0, stop)
+        rec = sim.recorded(first, stop)  # row 0: step first (a kept step, chunk_ok)
         lay = sim.layout
-        ks = np.arange(first, stop, d) if (d != 1 or e != 1) else None
-        i0, total = first, len(range(first, stop, d))
+        ks = np.arange(0, stop - first, d) if (d != 1 or e != 1) else None
+        i0, total = 0, len(range(first, stop, d))
         while total:
             i = self._n
             m = min(total, self.chunk_steps - i)
@@ -489,6 +496,20 @@ class FlightLog:
             self._n = i + m
             if self._n == self.chunk_steps:
                 self.flush()
+
+    def release_rows(self, sim: Any) -> None:
+        """Called by a streaming simulation before it reuses its record buffer.
+
+        Waits until the chunk handed over as a view of that buffer
+        (:meth:`on_chunk`) is written, so its rows may be overwritten.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation feeding the log.
+        """
+        if self._queue is not None:
+            self._queue.join()
 
     def chunk_boundary(self, sim: Any) -> int:
         """Steps until the next chunk of the log is full.
@@ -641,6 +662,6 @@ class FlightLog:
         end, idx_end, t_lo, t_hi = encode_chunk(
             rows, k0, gsrc, gconst, nf, self._cids, self._seq, CHUNK_HEADER_SIZE,
             self.scene_every, self._tmpl, self._slots, self._meta, kin, kq, kx, kxq, kxi, pre,
-            self.force_scale, self._out, idx_t, idx_o, idx_n)
+            self.force_scale, self._out, idx_t, idx_o, idx_n, self._fox)
         index = message_index_layout(self._cids, idx_n)
         self._writer.write_chunk(self._out, int(end), int(idx_end), int(t_lo), int(t_hi), index)

@@ -220,7 +220,12 @@ def hover_wing_rotation(morph: Morphology, side: str, phi, theta, alpha) -> np.n
 
 
 def _wing_mesh(planform: Planform, thickness: float, stations: int = 16):
-    """Vertices and faces of a thin closed slab with the planform's outline."""
+    """Vertices and faces of a thin closed slab with the planform's outline.
+
+    Faces wind counter-clockwise seen from outside (MuJoCo's convention: the
+    right-hand normal points out of the closed mesh, so its signed volume is
+    positive), as tests/test_model.py checks on the compiled mesh.
+    """
     r = np.linspace(planform.r[0], planform.r[-1], stations)
     le = np.interp(r, planform.r, planform.x_le)
     te = np.interp(r, planform.r, planform.x_te)
@@ -233,13 +238,13 @@ def _wing_mesh(planform: Planform, thickness: float, stations: int = 16):
         a, b = 4 * k, 4 * (k + 1)
         tle, tte, ble, bte = a, a + 1, a + 2, a + 3
         tle2, tte2, ble2, bte2 = b, b + 1, b + 2, b + 3
-        faces += [(tle, tle2, tte2), (tle, tte2, tte)]  # top, normal +y
-        faces += [(ble, bte2, ble2), (ble, bte, bte2)]  # bottom, normal -y
-        faces += [(tle, ble2, tle2), (tle, ble, ble2)]  # leading edge, +x
-        faces += [(tte, tte2, bte2), (tte, bte2, bte)]  # trailing edge, -x
+        faces += [(tle, tte2, tle2), (tle, tte, tte2)]  # top, normal +y
+        faces += [(ble, ble2, bte2), (ble, bte2, bte)]  # bottom, normal -y
+        faces += [(tle, tle2, ble2), (tle, ble2, ble)]  # leading edge, +x
+        faces += [(tte, bte2, tte2), (tte, bte, bte2)]  # trailing edge, -x
     n = 4 * (stations - 1)
-    faces += [(0, 1, 3), (0, 3, 2)]  # root cap, -z
-    faces += [(n, n + 3, n + 1), (n, n + 2, n + 3)]  # tip cap, +z
+    faces += [(0, 3, 1), (0, 2, 3)]  # root cap, -z
+    faces += [(n, n + 1, n + 3), (n, n + 3, n + 2)]  # tip cap, +z
     return np.array(verts).ravel(), np.array(faces, dtype=int).ravel()
 
 

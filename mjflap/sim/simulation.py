@@ -55,18 +55,14 @@ import numpy as np
 
 from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import WingKinematics
-from mjflap.core.regressors import GROUP_NAMES
 from mjflap.errors import InputError, SimulationError
 from mjflap.sim.actuation import Actuation
 from mjflap.sim.injection import AeroInjector
 from mjflap.sim.kernel import (
     N_OUT,
     O_FORCE,
-    O_FORCE_TERMS,
     O_POWER,
-    O_POWER_TERMS,
     O_TORQUE,
-    O_TORQUE_TERMS,
     ST_STATE,
     ST_WARNING,
     W_ACT,
@@ -82,7 +78,7 @@ from mjflap.sim.model import (
     air_properties,
     check_model,
 )
-from mjflap.sim.trajectory import StepRecord, Trajectory
+from mjflap.sim.trajectory import WINDOW_ROWS, StepRecord, Trajectory, trajectory_from_rows
 
 __all__ = ["Simulation", "held_model", "load_simulation"]
 
@@ -123,6 +119,16 @@ class Simulation:
         added later with :meth:`add_observer`.
     record_every : int
         Keep every n-th step in the trajectory.
+
+    Attributes
+    ----------
+    keep_trajectory : bool
+        True (default): every recorded row since the last :meth:`reset` /
+        :meth:`set_state` stays in memory (:meth:`trajectory`). False: a
+        bounded window of :data:`~mjflap.sim.trajectory.WINDOW_ROWS` rows
+        that observers drain per chunk (``on_chunk`` / :meth:`recorded`);
+        before rows are overwritten each observer's ``release_rows(sim)`` is
+        called (if it has one), so memory does not grow with the flight.
     """
 
     def __init__(self, model: mujoco.MjModel, kinematics: WingKinematics,
@@ -175,6 +181,7 @@ class Simulation:
         self._ncol = n0 + 12 + 2 * N_OUT + model.nu + model.na
         self._key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY)
         self._thorax = model.body(THORAX).id
+        self._keep = True
         self.reset()
 
     # ------------------------------------------------------------------
@@ -197,6 +204,19 @@ class Simulation:
     def record_every(self) -> int:
         """Every n-th step is kept in the trajectory (set at construction)."""
         return self.injector.record_every
+
+    @property
+    def keep_trajectory(self) -> bool:
+        """Whether every recorded row is kept (else a bounded, streamed window)."""
+        return self._keep
+
+    @keep_trajectory.setter
+    def keep_trajectory(self, keep: bool) -> None:
+        self._keep = bool(keep)
+        if not self._keep and self._rec.shape[0] > WINDOW_ROWS:
+            self._rebase()
+            self._rec = self._rec[:WINDOW_ROWS].copy()
+            self._bind()
 
     # ---- observers ------------------------------------------------------
     @staticmethod
@@ -346,7 +366,8 @@ class Simulation:
             d.qacc[:] = lag
         inj.prime()
         self.step_count = 0
-        self._rec = np.zeros((1024, self._ncol))
+        self._base = 0  # first step of the recording buffer (a record_every multiple)
+        self._rec = np.zeros((1024 if self._keep else WINDOW_ROWS, self._ncol))
         self._bind()
 
     # ---- stepping ---------------------------------------------------------
@@ -356,18 +377,45 @@ class Simulation:
         m, d = self.model, self.data
         args = self.injector.kernel_args
         act = self.actuation
-        self._cap = self._rec.shape[0] * self.record_every
+        self._cap = self._base + self._rec.shape[0] * self.record_every
         self._hot = (mujoco.mj_step1, mujoco.mj_step2, step_kernel, m, d, args.buf, args.warn,
                      args.ip, args.fp, args.ws, None if act.fast else act.apply,
                      args.ws[W_ACT:W_ACT + 3, 0:6], self.layout["act"] if m.na else None,
                      self._observers, self.record_every)
 
     def _grow(self, rows: int) -> None:
+        if not self._keep:
+            return  # a fixed window (_rebase)
         if rows > self._rec.shape[0]:
-            new = np.zeros((max(rows, 2 * self._rec.shape[0]), self._ncol))
+            size = max(rows, 2 * self._rec.shape[0])
+            try:
+                new = np.zeros((size, self._ncol))
+            except MemoryError:
+                raise InputError(f"Simulation: keeping {size} recorded steps needs "
+                                 f"{size * self._ncol * 8 / 2**30:.3g} GiB; record fewer "
+                                 "(record_every) or stream them (keep_trajectory = False)"
+                                 ) from None
             new[: self._rec.shape[0]] = self._rec
             self._rec = new
-            self._cap = new.shape[0] * self.record_every
+            self._bind()
+
+    def _rebase(self) -> None:
+        """Start the window at the current step (keep_trajectory False): the
+        observers release the rows they were given, the row of the window's
+        new first step is carried over."""
+        e = self.record_every
+        base = self.step_count // e * e
+        if base == self._base:
+            return
+        for ob in self._observers:
+            release = getattr(ob, "release_rows", None)
+            if release is not None:
+                release(self)
+        r = (base - self._base) // e
+        if r < self._rec.shape[0]:
+            self._rec[0] = self._rec[r]
+        self._base = base
+        self._bind()
 
     def reserve(self, steps: int) -> None:
         """Make room in the trajectory buffer for ``steps`` more steps.
@@ -378,9 +426,10 @@ class Simulation:
         Parameters
         ----------
         steps : int
-            Steps beyond :attr:`step_count`.
+            Steps beyond :attr:`step_count` (with ``keep_trajectory`` False
+            the window is fixed: nothing to reserve).
         """
-        self._grow((self.step_count + int(steps)) // self.record_every + 1)
+        self._grow((self.step_count + int(steps) - self._base) // self.record_every + 1)
 
     def step(self) -> None:
         """Advance one timestep: ``mj_step1``, controls + loads (the kernel), ``mj_step2``.
@@ -392,18 +441,19 @@ class Simulation:
          observers, every) = self._hot
         k = self.step_count
         if k >= self._cap:
-            self._grow(k // every + 1)
+            self._grow((k - self._base) // every + 1) if self._keep else self._rebase()
         rec = self._rec
+        kb = k - self._base  # the kernel's step index within the buffer (same k % every)
         t = d.time  # advanced by MuJoCo (time += timestep)
         step1(m, d)
         if slow_act is not None:
             slow_act(d, t, out=ref)
-        status = kernel(t, k, buf, warn, ip, fp, ws, rec)
+        status = kernel(t, kb, buf, warn, ip, fp, ws, rec)
         if status:
             self._fail(status)
         step2(m, d)
         if act_cols is not None and k % every == 0:
-            rec[k // every, act_cols] = d.act  # act after the step
+            rec[kb // every, act_cols] = d.act  # act after the step
         self.step_count = k + 1
         if observers:
             self._notify(k, t)
@@ -423,7 +473,7 @@ class Simulation:
     def _row_state(self, k: int, what: str) -> np.ndarray:
         m = self.model
         if k % self.record_every == 0:
-            row = self._rec[k // self.record_every]
+            row = self._rec[(k - self._base) // self.record_every]
             return (row[1:1 + m.nq] if what == "qpos" else row[1 + m.nq:1 + m.nq + m.nv]).copy()
         return np.full(m.nq if what == "qpos" else m.nv, np.nan)  # not kept this step
 
@@ -441,9 +491,10 @@ class Simulation:
         else:
             why = "non-finite aerodynamic loads (coefficients or state out of range)"
         k = max(k, 0)
+        kept = "" if self._keep else f" (the recording window from step {self._base})"
         t = k * self.model.opt.timestep
         raise SimulationError(f"simulation diverged in step {k} (sim time {t:.6g} s): {why}; "
-                              "the trajectory up to the last good step is in err.partial",
+                              f"the trajectory up to the last good step{kept} is in err.partial",
                               partial=self.trajectory())
 
     def check(self) -> None:
@@ -513,7 +564,8 @@ class Simulation:
         On the chunked path the whole loop (``mj_step1``, controls + loads,
         ``mj_step2``, recording, divergence checks) runs in one numba function
         calling MuJoCo's C API, chunks of steps at a time, bit-identical to
-        stepping with :meth:`step`. Between chunks, observers get
+        stepping with :meth:`step`. With ``keep_trajectory`` False a chunk
+        also ends where the recording window is full. Between chunks, observers get
         ``on_chunk(sim, start, stop)`` (steps start..stop-1 are recorded,
         :meth:`recorded`); a chunk ends where ``progress`` is due (about every
         1 %) or an observer's ``chunk_boundary(sim)`` (steps until it wants the
@@ -545,7 +597,6 @@ class Simulation:
         fns = step_functions()
         mptr, dptr = self.model._address, self.data._address
         buf, warn, ip, fp, ws = self.injector.kernel_args
-        rec = self._rec
         hints = [h for h in (getattr(ob, "chunk_boundary", None) for ob in self._observers) if h]
         chunk_obs = [ob.on_chunk for ob in self._observers]
         done, due = 0, pchunk
@@ -554,8 +605,11 @@ class Simulation:
             for h in hints:
                 todo = min(todo, max(1, int(h(self))))
             k0 = self.step_count
-            did, _, status = run_steps(fns, mptr, dptr, float(self.data.time), k0, todo,
-                                       buf, warn, ip, fp, ws, rec)
+            if not self._keep and k0 + todo > self._cap:  # the window is full: start anew
+                self._rebase()
+                todo = min(todo, self._cap - k0)
+            did, _, status = run_steps(fns, mptr, dptr, float(self.data.time), k0 - self._base,
+                                       todo, buf, warn, ip, fp, ws, self._rec)
             self.step_count = k0 + did
             done += did
             if did:
@@ -581,9 +635,18 @@ class Simulation:
         -------
         ndarray, shape (rows, columns)
             A view of the recording buffer, columns :attr:`layout`.
+
+        Raises
+        ------
+        InputError
+            For steps no longer kept (``keep_trajectory`` False: before the window).
         """
         e = self.record_every
-        return self._rec[-(-start // e):-(-stop // e)]
+        b = self._base // e
+        if -(-start // e) < b:
+            raise InputError(f"Simulation.recorded: step {start} is no longer kept (the "
+                             f"streamed recording window starts at step {self._base})")
+        return self._rec[-(-start // e) - b:-(-stop // e) - b]
 
     def trajectory(self) -> Trajectory:
         """The recorded steps so far.
@@ -592,34 +655,17 @@ class Simulation:
         -------
         Trajectory
             Copies of the rows recorded since the last :meth:`reset` /
-            :meth:`set_state`.
+            :meth:`set_state` (with ``keep_trajectory`` False: those of the
+            current window, from step ``meta["first_step"]``).
         """
-        m = self.model
-        rows = (self.step_count + self.record_every - 1) // self.record_every
-        rec = self._rec[:rows]
-        n = 1
-        qpos = rec[:, n:n + m.nq]
-        n += m.nq
-        qvel = rec[:, n:n + m.nv]
-        n += m.nv
-        target, target_rate = rec[:, n:n + 6], rec[:, n + 6:n + 12]
-        n += 12
-        loads = rec[:, n:n + 2 * N_OUT].reshape(rows, 2, N_OUT)
-        return Trajectory(
-            time=rec[:, 0].copy(), qpos=qpos.copy(), qvel=qvel.copy(),
-            force=loads[:, :, O_FORCE:O_FORCE + 3].copy(),
-            torque=loads[:, :, O_TORQUE:O_TORQUE + 3].copy(),
-            power=loads[:, :, O_POWER].copy(),
-            force_terms=loads[:, :, O_FORCE_TERMS:O_FORCE_TERMS + 15].reshape(rows, 2, 5, 3),
-            torque_terms=loads[:, :, O_TORQUE_TERMS:O_TORQUE_TERMS + 15].reshape(rows, 2, 5, 3),
-            power_terms=loads[:, :, O_POWER_TERMS:O_POWER_TERMS + 5].copy(),
-            joint_target=target.copy(), joint_target_rate=target_rate.copy(),
-            joint_qpos_adr=self.actuation.qpos_adr.copy(), timestep=float(m.opt.timestep),
-            frequency=float(self.kinematics.frequency),
+        e = self.record_every
+        rec = self._rec[:-(-self.step_count // e) - self._base // e]
+        return trajectory_from_rows(
+            rec, self.model.nq, self.model.nv, self.actuation.qpos_adr,
+            timestep=float(self.model.opt.timestep), frequency=float(self.kinematics.frequency),
             meta={"kinematics": self.kinematics.name, "coefficients": self.coeffs.name,
                   "wind_m_s": self.injector.wind.tolist(), "fixed_body": self.fixed_body,
-                  "record_every": self.record_every, "terms": list(GROUP_NAMES),
-                  "joints": list(WING_JOINTS)})
+                  "record_every": e} | ({"first_step": self._base} if self._base else {}))
 
     def body_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Thorax position and linear velocity.

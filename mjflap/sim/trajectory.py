@@ -4,21 +4,41 @@
 (state at the start of each step, the eq 2.1 references of the hinges and the
 quasi-steady loads applied during the step, split into the eq 2.3 terms), and
 reads and writes itself as ``.npz``. :class:`StepRecord` is what a per-step
-observer receives. SI units, radians, MuJoCo's world frame.
+observer receives. :class:`FlightSummary` accumulates a flight's statistics
+as an observer, for flights that stream their rows instead of keeping them
+(``Simulation.keep_trajectory`` False, :data:`WINDOW_ROWS`). SI units,
+radians, MuJoCo's world frame.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from mjflap.core.regressors import GROUP_NAMES
 from mjflap.errors import InputError
+from mjflap.sim.kernel import (
+    N_OUT,
+    O_FORCE,
+    O_FORCE_TERMS,
+    O_POWER,
+    O_POWER_TERMS,
+    O_TORQUE,
+    O_TORQUE_TERMS,
+)
+from mjflap.sim.model import WING_JOINTS
 
-__all__ = ["StepRecord", "Trajectory", "load_trajectory"]
+__all__ = ["WINDOW_ROWS", "FlightSummary", "StepRecord", "Trajectory", "load_trajectory",
+           "trajectory_from_rows"]
+
+#: Rows of a streamed recording window (``Simulation.keep_trajectory`` False):
+#: ~1 MB per 1000 rows for the hawkmoth (133 columns), a few wingbeats
+WINDOW_ROWS = 8192
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -153,6 +173,54 @@ class Trajectory:
             raise InputError(f"load_trajectory: {str(path)!r} lacks field {e}") from None
 
 
+def trajectory_from_rows(rec: np.ndarray, nq: int, nv: int, qpos_adr: np.ndarray, *,
+                         timestep: float, frequency: float, meta: dict) -> Trajectory:
+    """A :class:`Trajectory` (copies) from rows of a simulation's record buffer.
+
+    Parameters
+    ----------
+    rec : ndarray, shape (N, columns)
+        Rows in the layout of :attr:`mjflap.sim.Simulation.layout`: time [s],
+        qpos, qvel, hinge reference angles [rad] and rates [rad/s], the loads
+        of both wings (eq 2.3 terms, world frame), ctrl, act.
+    nq, nv : int
+        The model's position and velocity sizes.
+    qpos_adr : ndarray of int, shape (6,)
+        qpos addresses of the hinges (:data:`mjflap.sim.model.WING_JOINTS` order).
+    timestep : float
+        Simulation timestep [s].
+    frequency : float
+        Wingbeat frequency of the right wing [Hz].
+    meta : dict
+        Provenance; the term and joint names are added.
+
+    Returns
+    -------
+    Trajectory
+        The rows' trajectory.
+    """
+    rows = rec.shape[0]
+    n = 1
+    qpos = rec[:, n:n + nq]
+    n += nq
+    qvel = rec[:, n:n + nv]
+    n += nv
+    target, target_rate = rec[:, n:n + 6], rec[:, n + 6:n + 12]
+    n += 12
+    loads = rec[:, n:n + 2 * N_OUT].reshape(rows, 2, N_OUT)
+    return Trajectory(
+        time=rec[:, 0].copy(), qpos=qpos.copy(), qvel=qvel.copy(),
+        force=loads[:, :, O_FORCE:O_FORCE + 3].copy(),
+        torque=loads[:, :, O_TORQUE:O_TORQUE + 3].copy(),
+        power=loads[:, :, O_POWER].copy(),
+        force_terms=loads[:, :, O_FORCE_TERMS:O_FORCE_TERMS + 15].reshape(rows, 2, 5, 3),
+        torque_terms=loads[:, :, O_TORQUE_TERMS:O_TORQUE_TERMS + 15].reshape(rows, 2, 5, 3),
+        power_terms=loads[:, :, O_POWER_TERMS:O_POWER_TERMS + 5].copy(),
+        joint_target=target.copy(), joint_target_rate=target_rate.copy(),
+        joint_qpos_adr=np.array(qpos_adr).copy(), timestep=timestep, frequency=frequency,
+        meta=dict(meta) | {"terms": list(GROUP_NAMES), "joints": list(WING_JOINTS)})
+
+
 def load_trajectory(path: str | Path) -> Trajectory:
     """Read a trajectory written by :meth:`Trajectory.save`.
 
@@ -202,3 +270,125 @@ class StepRecord:
     power: np.ndarray
     joint_target: np.ndarray
     data: mujoco.MjData
+
+
+class FlightSummary:
+    """Running statistics of a flight, as an observer (no trajectory kept).
+
+    What ``mjflap fly`` reports, accumulated per chunk (``on_chunk``) or per
+    step (``on_step``) over the recorded steps, so a streamed flight
+    (``Simulation.keep_trajectory`` False) needs no trajectory: running sums
+    of the squared hinge tracking error, the total aerodynamic force (world
+    frame, eq 2.3) and power (eq 2.14), and, with ``wingbeat_steps``, the
+    state at each wingbeat start (nq + nv floats per wingbeat).
+
+    Parameters
+    ----------
+    sim : Simulation
+        The simulation observed (its :attr:`~mjflap.sim.Simulation.layout`).
+    wingbeat_steps : int or None, optional
+        Steps per wingbeat: keep qpos, qvel at every multiple of it (None: none).
+
+    Attributes
+    ----------
+    steps : int
+        Recorded steps summed.
+    """
+
+    def __init__(self, sim, wingbeat_steps: int | None = None) -> None:
+        lay = sim.layout
+        lo = lay["loads"].start
+        self._q = lay["qpos"].start + np.asarray(sim.actuation.qpos_adr)
+        self._tgt = lay["target"]
+        self._f = (slice(lo + O_FORCE, lo + O_FORCE + 3),
+                   slice(lo + N_OUT + O_FORCE, lo + N_OUT + O_FORCE + 3))
+        self._p = (lo + O_POWER, lo + N_OUT + O_POWER)
+        self._qpos, self._qvel = lay["qpos"], lay["qvel"]
+        self.wingbeat_steps = wingbeat_steps
+        self.steps = 0
+        self._sq = 0.0
+        self._force = np.zeros(3)
+        self._power = 0.0
+        self._wq: list[np.ndarray] = []
+        self._wv: list[np.ndarray] = []
+
+    def on_chunk(self, sim, start: int, stop: int) -> None:
+        """Add the recorded steps start..stop-1 (:meth:`Simulation.recorded`).
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation that advanced.
+        start, stop : int
+            The chunk's steps.
+        """
+        rows = sim.recorded(start, stop)
+        te = rows[:, self._q] - rows[:, self._tgt]
+        self._sq += float(np.sum(te * te))
+        self._force += (rows[:, self._f[0]] + rows[:, self._f[1]]).sum(0)
+        self._power += float(np.sum(rows[:, self._p[0]] + rows[:, self._p[1]]))
+        self.steps += rows.shape[0]
+        n = self.wingbeat_steps
+        if n:
+            for k in range(-(-start // n) * n, stop, n):
+                row = sim.recorded(k, k + 1)
+                if len(row) and k % sim.record_every == 0:
+                    self._wq.append(row[0, self._qpos].copy())
+                    self._wv.append(row[0, self._qvel].copy())
+
+    def on_step(self, sim, record: StepRecord) -> None:
+        """Add one step (the per-step route), if it is recorded.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation that stepped.
+        record : StepRecord
+            The step's record.
+        """
+        if record.step % sim.record_every:
+            return
+        te = record.qpos[self._q - self._qpos.start] - record.joint_target
+        self._sq += float(np.sum(te * te))
+        self._force += record.force.sum(0)
+        self._power += float(record.power.sum())
+        self.steps += 1
+        n = self.wingbeat_steps
+        if n and record.step % n == 0:
+            self._wq.append(record.qpos.copy())
+            self._wv.append(record.qvel.copy())
+
+    @property
+    def tracking_rms(self) -> float:
+        """RMS of hinge angle minus reference over the steps and six hinges [rad]."""
+        return math.sqrt(self._sq / (6 * self.steps)) if self.steps else math.nan
+
+    @property
+    def mean_force(self) -> np.ndarray:
+        """Mean total aerodynamic force of both wings, world frame (3,) [N]."""
+        return self._force / self.steps if self.steps else np.full(3, math.nan)
+
+    @property
+    def mean_power(self) -> float:
+        """Mean total aerodynamic power of both wings [W]."""
+        return self._power / self.steps if self.steps else math.nan
+
+    def wingbeat_states(self, sim) -> tuple[np.ndarray, np.ndarray]:
+        """qpos and qvel at each wingbeat start, the final state included when it is one.
+
+        Parameters
+        ----------
+        sim : Simulation
+            The simulation, after the flight.
+
+        Returns
+        -------
+        qpos, qvel : ndarray, shape (K, nq), (K, nv)
+            The states (as :func:`mjflap.flight.floquet.flight_from_trajectory` reads them).
+        """
+        qpos, qvel = list(self._wq), list(self._wv)
+        n = self.wingbeat_steps
+        if n and sim.step_count % n == 0 and sim.step_count // n == len(qpos):
+            qpos.append(sim.data.qpos.copy())
+            qvel.append(sim.data.qvel.copy())
+        return np.array(qpos), np.array(qvel)
