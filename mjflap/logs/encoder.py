@@ -12,9 +12,9 @@ preallocated buffer:
    stores;
 2. every ``scene_every``-th row, the Foxglove ``/tf`` and ``/scene/forces``
    JSON (official schemas; a frame that would hold a non-finite number
-   stops the Foxglove stream instead), filled into fixed-width templates (:func:`compile_template`; the
-   texts are in :mod:`mjflap.logs.foxglove`), with the body poses from
-   ``mj_kinematics`` called from the compiled code through
+   stops the Foxglove stream instead), filled into fixed-width templates
+   (:func:`compile_template`; the texts are in :mod:`mjflap.logs.foxglove`),
+   with the body poses from ``mj_kinematics`` called from the compiled code through
    :func:`mjflap.sim.libmujoco.call_void_pp` (the low-level libmujoco bridge);
    once per chunk the ``/scene/model`` entities;
 3. the message index records of the chunk.
@@ -248,7 +248,7 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
         if i == 0:
             t_lo = t
         t_hi = max(t_hi, t)
-        if i == 0 and scene_every > 0 and fox[0] == 0:  # the model once per chunk (frame-locked entities)
+        if i == 0 and scene_every > 0 and fox[0] == 0:  # the model once per chunk (frame-locked)
             c = nc + 2
             size = meta[2, 1]
             _put_header(out, p, cids[c], seq[c], t, size)

@@ -74,7 +74,6 @@ from mjflap.sim.model import (
     HOVER_KEY,
     ROOT_JOINT,
     THORAX,
-    WING_JOINTS,
     air_properties,
     check_model,
 )
