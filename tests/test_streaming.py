@@ -151,3 +151,12 @@ def test_keeping_too_many_rows_is_an_input_error_not_a_memory_error():
     sim = load_simulation()
     with pytest.raises(InputError, match="GiB"):
         sim.reserve(10 ** 15)
+
+
+def test_a_streamed_flight_of_any_length_reserves_only_its_window():
+    sim = load_simulation()
+    sim.keep_trajectory = False
+    sim.reserve(10 ** 15)  # what advance() does for --wingbeats 1e12
+    sim.advance(2000)
+    assert sim.recorded(sim.step_count - 1, sim.step_count).shape[0] == 1
+    assert len(sim.trajectory()) <= S.WINDOW_ROWS
