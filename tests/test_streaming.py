@@ -82,15 +82,17 @@ def test_streamed_per_step_path_is_identical(tmp_path, monkeypatch):
         sim.recorded(0, 10)
 
 
-def test_streamed_window_continues_the_kept_trajectory(monkeypatch):
+@pytest.mark.parametrize("every, chunked", [(1, True), (3, True), (2, False)])
+def test_streamed_window_continues_the_kept_trajectory(monkeypatch, every, chunked):
     """The window's rows are those of the kept trajectory's last steps, bit for bit."""
-    monkeypatch.setattr(S, "WINDOW_ROWS", 500)
-    a = load_simulation()
-    b = load_simulation()
+    monkeypatch.setattr(S, "WINDOW_ROWS", 500 // every)
+    a = load_simulation(record_every=every)
+    b = load_simulation(record_every=every)
+    a.chunked = b.chunked = chunked
     b.keep_trajectory = False
     ta = a.run(3.1)
     tb = b.run(3.1)
-    first = tb.meta["first_step"]
+    first = tb.meta["first_step"] // every
     assert first > 0 and len(tb) == len(ta) - first
     for name in ("time", "qpos", "qvel", "force", "power_terms", "joint_target"):
         np.testing.assert_array_equal(getattr(tb, name), getattr(ta, name)[first:])
