@@ -451,8 +451,9 @@ class FlightLog:
         Steps start..stop-1 were simulated; their rows are read from the
         simulation's record buffer (:meth:`~mjflap.sim.Simulation.recorded`, no
         per-step work). A whole log chunk is handed to the writer as a view
-        of that buffer (rows of finished steps are never written again), no
-        copy; partial chunks are copied into the log's own buffer.
+        of that buffer, no copy (a streaming simulation reuses those rows only
+        after :meth:`release_rows`); partial chunks are copied into the log's
+        own buffer.
 
         Parameters
         ----------
