@@ -10,10 +10,12 @@ Modules in data-path order:
     splines) and named presets (hover, Table 2, the §2.3 variant family).
 ``wing``
     :class:`Planform`, a wing as chordwise strips, and the eq 2.4 shape
-    integrals; the documented hawkmoth wing.
+    integrals; a user's wing as a station table (:class:`PlanformTable`,
+    :func:`from_table`); the documented hawkmoth wing.
 ``planforms``
     Named planforms: hawkmoth, and the bumblebee and housefly wings of the
-    bundled WABBIT CFD cases.
+    bundled WABBIT CFD cases; drawn to a case's size by
+    :func:`scaled_planform`.
 ``regressors``
     The kinematic regressors shared by BEM and CIQSM: force ``k_f`` (eq
     2.6-2.8) and torque ``k_t`` (eq 2.11-2.13), strip-weighted when the pivot
@@ -60,10 +62,13 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "angular_acceleration_wing": _KINEMATICS,
     # wing and planforms (eq 2.4)
     "Planform": _WING,
+    "PlanformTable": _WING,
     "from_edges": _WING,
+    "from_table": _WING,
     "hawkmoth_planform": _WING,
     "planform": _PLANFORMS,
     "planform_for_wabbit": _PLANFORMS,
+    "scaled_planform": _PLANFORMS,
     "bumblebee_planform": _PLANFORMS,
     "housefly_planform": _PLANFORMS,
     "KNOWN_PLANFORMS": _PLANFORMS,

@@ -330,7 +330,8 @@ class CoefficientSet:
         dict
             ``format``, ``version``, name, kind, units, density, the named
             force/torque coefficients, their dimensionless values, the
-            planform strips [m] and ``meta``.
+            planform (:meth:`~mjflap.core.wing.Planform.description`: strips
+            [m], and the station table of a wing given as one) and ``meta``.
         """
         p = self.planform
         nd = self.nondimensional
@@ -350,9 +351,7 @@ class CoefficientSet:
             "force_coefficients": dict(zip(FORCE_TERMS, self.force.tolist(), strict=True)),
             "torque_coefficients": dict(zip(TORQUE_TERMS, self.torque.tolist(), strict=True)),
             "nondimensional": dict(zip(FORCE_TERMS + TORQUE_TERMS, nd.tolist(), strict=True)),
-            "planform": {"name": p.name, "source": p.source, "r_m": p.r.tolist(),
-                         "dr_m": p.dr.tolist(), "x_le_m": p.x_le.tolist(),
-                         "x_te_m": p.x_te.tolist()},
+            "planform": p.description(),
             "meta": self.meta,
         }
 
@@ -419,12 +418,8 @@ class CoefficientSet:
         fc, tc = need(d, "force_coefficients", ""), need(d, "torque_coefficients", "")
         force = [number(fc, n, "force_coefficients.") for n in FORCE_TERMS]
         torque = [number(tc, n, "torque_coefficients.") for n in TORQUE_TERMS]
-        p = need(d, "planform", "")
-        planform = Planform(r=np.array(need(p, "r_m", "planform.")),
-                            dr=np.array(need(p, "dr_m", "planform.")),
-                            x_le=np.array(need(p, "x_le_m", "planform.")),
-                            x_te=np.array(need(p, "x_te_m", "planform.")),
-                            name=p.get("name", "wing"), source=p.get("source", ""))
+        planform = Planform.from_description(need(d, "planform", ""),
+                                             f"{origin}: field 'planform'")
         return cls(name=d.get("name", Path(origin).stem), kind=need(d, "kind", ""),
                    force=np.array(force), torque=np.array(torque),
                    density=number(d, "density_kg_m3", ""), planform=planform,

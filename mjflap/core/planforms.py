@@ -63,6 +63,10 @@ housefly (WABBIT cases ``musca_*``; units of the wing length, R = 1)
     only if Jxy is the tensor element -int x y dm; with the opposite convention it needs
     mass ahead of the axis (the leading-edge veins). Not verifiable from the files.
 
+:func:`scaled_planform` draws a named outline to a case's wing length and mean chord
+(span and chord stretched, refused beyond 1 % of aspect-ratio disagreement), as the
+plain case format does with ``"planform": "<name>"``.
+
 The PNG is decoded by :func:`read_png` (zlib and the five PNG scanline filters, 8-bit
 greyscale / RGB / grey+alpha / RGBA, non-interlaced) so that no imaging library is
 needed.
@@ -78,11 +82,13 @@ from importlib import resources
 
 import numpy as np
 
-from mjflap.core.wing import Planform, hawkmoth_planform
+from mjflap.core.wing import HAWKMOTH_WING_LENGTH, Planform, hawkmoth_planform
 from mjflap.errors import InputError
 
 __all__ = [
     "KNOWN_PLANFORMS",
+    "NOMINAL_WING_LENGTH",
+    "SCALE_TOLERANCE",
     "WABBIT_CASES",
     "bumblebee_outline",
     "bumblebee_planform",
@@ -91,6 +97,7 @@ __all__ = [
     "planform",
     "planform_for_wabbit",
     "read_png",
+    "scaled_planform",
 ]
 
 _BUMBLEBEE_INI = ("bumblebee_forward", "bumblebee_wing_shape.ini")
@@ -437,6 +444,66 @@ def planform(name: str, strips: int = 100) -> Planform:
         raise InputError(f"unknown planform {name!r}; known: "
                          f"{', '.join(sorted(KNOWN_PLANFORMS))}") from None
     return factory(strips)
+
+
+#: The wing length each named planform is drawn to [m or units of R]: the
+#: length its case normalises by (the WABBIT outlines' R = 1, although the
+#: bumblebee outline reaches 1.0003; the hawkmoth's Table 1 R = 48.3 mm). Its
+#: nominal mean chord is ``area / NOMINAL_WING_LENGTH``.
+NOMINAL_WING_LENGTH = {"hawkmoth": HAWKMOTH_WING_LENGTH, "bumblebee": 1.0, "housefly": 1.0}
+#: Largest relative disagreement between a wing's outline and a case's
+#: declared wing length / mean chord that is accepted (:func:`scaled_planform`).
+SCALE_TOLERANCE = 0.01
+
+
+def scaled_planform(name: str, wing_length: float, mean_chord: float,
+                    strips: int = 100) -> Planform:
+    """A named planform drawn to a case's wing length and mean chord.
+
+    The outline is stretched by ``wing_length / R_nominal`` along the span and
+    by ``mean_chord / c_nominal`` along the chord (``c_nominal = area /
+    R_nominal``, :data:`NOMINAL_WING_LENGTH`); a factor within 1e-12 of 1 is
+    not applied, so a case drawn at the outline's own size gets it bit for bit.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`KNOWN_PLANFORMS`.
+    wing_length : float
+        The case's wing length R [m].
+    mean_chord : float
+        The case's mean chord c_m = S / R [m].
+    strips : int, optional
+        Number of strips.
+
+    Returns
+    -------
+    Planform
+        The wing at the case's size, eq 2.1 wing frame [m].
+
+    Raises
+    ------
+    InputError
+        If ``name`` is unknown, or the outline's aspect ratio disagrees with
+        ``wing_length / mean_chord`` by more than :data:`SCALE_TOLERANCE`
+        (the message names both mean chords).
+    """
+    base = planform(name, strips)
+    r_nominal = NOMINAL_WING_LENGTH[name]
+    span = wing_length / r_nominal
+    c_nominal = base.area / r_nominal
+    chord = mean_chord / c_nominal
+    if abs(chord / span - 1.0) > SCALE_TOLERANCE:
+        raise InputError(
+            f"planform {name!r} scaled to wing_length_m = {wing_length:.6g} m has mean chord "
+            f"{c_nominal * span:.6g} m, but mean_chord_m = {mean_chord:.6g} m "
+            f"({abs(chord / span - 1.0):.2%} apart, more than {SCALE_TOLERANCE:.0%}); give "
+            "the wing as a planform table or correct mean_chord_m")
+    span = 1.0 if abs(span - 1.0) <= 1e-12 else span
+    chord = 1.0 if abs(chord - 1.0) <= 1e-12 else chord
+    if span == 1.0 and chord == 1.0:
+        return base
+    return base.stretched(span, chord)
 
 
 def planform_for_wabbit(case_name: str, strips: int = 100) -> Planform:
