@@ -118,6 +118,15 @@ class Case:
         lab frame.
     source : str
         Provenance.
+    periodic : bool, optional
+        True when the samples are whole wingbeats of a periodic motion, stored
+        closed: the last sample, at ``time[0] + k / frequency``, repeats the
+        first (the plain loader appends it to a half-open record, §4 of
+        ``mjflap/data/format/plain-format.md``). A periodic case has no
+        impulsive start, so fitting skips no cycles of it.
+    periodic_note : str, optional
+        How :attr:`periodic` was decided (declared, detected, or why not), for
+        reports.
     """
 
     name: str
@@ -132,11 +141,49 @@ class Case:
     power: np.ndarray
     mirror: np.ndarray = field(default_factory=lambda: np.diag([1.0, -1.0, 1.0]))
     source: str = ""
+    periodic: bool = False
+    periodic_note: str = ""
 
     @property
     def cycles(self) -> float:
-        """Number of wingbeats covered."""
+        """Number of wingbeats covered (whole for a periodic case)."""
         return float((self.time[-1] - self.time[0]) * self.frequency)
+
+    @property
+    def samples(self) -> int:
+        """Number of distinct samples (a periodic case's closing sample not counted)."""
+        return len(self.time) - (1 if self.periodic else 0)
+
+    def in_lab_frame(self, rotation: np.ndarray) -> Case:
+        """The same case described in a rotated lab frame.
+
+        Parameters
+        ----------
+        rotation : ndarray, shape (3, 3)
+            Proper rotation Q from the current lab frame to the new one.
+
+        Returns
+        -------
+        Case
+            Wing rotations ``Q R``, forces ``Q F`` and moments ``Q M`` (lab
+            frame), ``vertical`` ``Q v`` and ``mirror`` ``Q S Q^T``; the
+            wing-frame series (angular velocity, pivot velocity, ...) and so
+            every eq 2.15 number are unchanged.
+
+        Raises
+        ------
+        InputError
+            If ``rotation`` is not a proper rotation (to 1e-12).
+        """
+        q = np.asarray(rotation, float)
+        if q.shape != (3, 3) or np.abs(q.T @ q - np.eye(3)).max() > 1e-12 \
+                or np.linalg.det(q) < 0:
+            raise InputError(f"case {self.name!r}: in_lab_frame needs a proper rotation, "
+                             f"got {q.tolist()}")
+        wings = tuple(replace(w, rotation=q @ w.rotation, force=w.force @ q.T,
+                              moment=w.moment @ q.T) for w in self.wings)
+        return replace(self, wings=wings, vertical=q @ self.vertical,
+                       mirror=q @ self.mirror @ q.T)
 
     def vertical_force(self) -> np.ndarray:
         """Total aerodynamic force along :attr:`vertical`.
@@ -177,7 +224,8 @@ class Case:
         Returns
         -------
         Case
-            The samples with ``first - 1 <= (t - t0) f < last``.
+            The samples with ``first - 1 <= (t - t0) f < last`` (``<= last``
+            for a periodic case, which stays closed).
 
         Raises
         ------
@@ -186,7 +234,8 @@ class Case:
         """
         tau = (self.time - self.time[0]) * self.frequency
         stop = np.inf if last is None else last
-        keep = (tau >= first - 1 - 1e-9) & (tau < stop - 1e-9)
+        end = (tau <= stop + 1e-9) if self.periodic else (tau < stop - 1e-9)
+        keep = (tau >= first - 1 - 1e-9) & end
         if not np.any(keep):
             raise InputError(f"case {self.name!r}: no samples in cycles {first}..{last} "
                              f"(it covers {self.cycles:.3g} cycles)")

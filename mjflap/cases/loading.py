@@ -6,6 +6,7 @@ makes a quasi-steady stand-in for tests and benchmarks.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,7 @@ def load_case(spec: str | Path) -> Case:
 
 def synthetic_case(kinematics: WingKinematics, coeffs: CoefficientSet, *, cycles: int = 2,
                    samples_per_cycle: int = 1000, noise: float = 0.0, seed: int | None = None,
-                   name: str | None = None) -> Case:
+                   name: str | None = None, periodic: bool = False) -> Case:
     """A tethered single-wing case whose "high-fidelity" loads are quasi-steady.
 
     For benchmarks and tests of the fitting machinery only: it is not CFD.
@@ -80,6 +81,10 @@ def synthetic_case(kinematics: WingKinematics, coeffs: CoefficientSet, *, cycles
         Seed of :func:`numpy.random.default_rng`.
     name : str or None, optional
         Case name; default the kinematics' name.
+    periodic : bool, optional
+        Mark the case periodic (:attr:`~mjflap.cases.case.Case.periodic`) and
+        close it with a copy of its first sample at ``cycles / frequency``
+        (with noise, the copy repeats the first sample's noise).
 
     Returns
     -------
@@ -105,8 +110,13 @@ def synthetic_case(kinematics: WingKinematics, coeffs: CoefficientSet, *, cycles
                       pivot_velocity=zeros, pivot_acceleration=zeros, force=noisy(res.force),
                       moment=noisy(res.torque), power=res.power)
     p = coeffs.planform
-    return Case(name=name or kinematics.name, time=state.time, wings=(wing,),
+    case = Case(name=name or kinematics.name, time=state.time, wings=(wing,),
                 density=coeffs.density, wing_length=p.length, mean_chord=p.mean_chord,
                 frequency=kinematics.frequency, vertical=np.array([0.0, 0.0, 1.0]),
                 planform=p, power=noisy(res.power), mirror=np.diag([-1.0, 1.0, 1.0]),
                 source=f"synthetic: {coeffs.name} coefficients, noise {noise:g}")
+    if not periodic:
+        return case
+    closed = case.take(np.append(np.arange(n), 0))
+    return replace(closed, time=np.append(state.time, cycles / kinematics.frequency),
+                   periodic=True, periodic_note=f"synthetic: {cycles} whole wingbeat(s)")
