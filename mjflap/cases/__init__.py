@@ -8,8 +8,12 @@ Modules in data-path order:
     :class:`Case` and :class:`WingRecord`: per-wing motion and loads already
     on the eq 2.1 wing frame, left wings stored as mirror images.
 ``plain``
-    The plain CSV + JSON format for users' own data (``PLAIN_FORMAT_DOC``):
-    :func:`load_plain`, :func:`save_plain`.
+    The plain CSV + JSON format for users' own data, a versioned spec
+    (``PLAIN_FORMAT_DOC``, the JSON Schema :func:`plain_schema`):
+    :func:`load_plain`, :func:`save_plain`; with ``orientation`` (span/chord
+    vectors, quaternions, matrices -> eq 2.1 angles, checked by
+    reconstruction) and ``periodicity`` (periodic records: declared or
+    detected, periodic splines for the eq 2.2 rates, no cycle skipping).
 ``wabbit``
     Importer for tethered WABBIT (and FLUSI) run folders and the three bundled
     CFD cases (:func:`load_wabbit`, :func:`builtin_case`).
@@ -44,6 +48,7 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "PLAIN_FORMAT_DOC": _PLAIN,
     "load_plain": _PLAIN,
     "save_plain": _PLAIN,
+    "plain_schema": _PLAIN,
     "BUILTIN_CASES": _WABBIT,
     "load_wabbit": _WABBIT,
     "builtin_case": _WABBIT,
