@@ -1,4 +1,5 @@
-"""Plain case format: round trip, analytic truth, load_case dispatch, bad input."""
+"""Plain case format: round trip, analytic truth, load_case dispatch, bad input,
+orientation in every form (angles, span/chord vectors, quaternions, matrices)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from mjflap.cases.loading import load_case
 from mjflap.cases.plain import PLAIN_MIRROR, load_plain, save_plain
@@ -180,3 +183,254 @@ def test_bad_json_missing_field(tmp_path):
     folder, _ = _write(tmp_path, meta_edit=lambda m: m.pop("mean_chord_m"))
     with pytest.raises(InputError, match=r"run\.json.*mean_chord_m"):
         load_plain(folder)
+
+
+# --------------------------------------------------------------------------
+# orientation in any common form (issue 9, item 2)
+# --------------------------------------------------------------------------
+
+FORMS = ("angles", "vectors", "quaternion", "matrix")
+
+
+def test_orientation_forms_load_to_the_same_case(tmp_path):
+    """Both wings saved as angles, span/chord vectors, quaternions and matrices
+    load to the same rotations (1e-12) and rates as the analytic case."""
+    (tmp_path / "src").mkdir()
+    folder, _ = _write(tmp_path / "src")
+    case = load_plain(folder)
+    loaded = {}
+    for form in FORMS:
+        _, json_path = save_plain(case, tmp_path / form, stroke_plane_angle=THETA_SP,
+                                  orientation=form)
+        loaded[form] = load_plain(json_path)
+    header = (tmp_path / "vectors.csv").read_text().splitlines()[0].split(",")
+    assert header[1:7] == [f"right_span_{x}" for x in "xyz"] + [f"right_chord_{x}" for x in "xyz"]
+    assert "left_qw" in (tmp_path / "quaternion.csv").read_text().splitlines()[0]
+    assert "left_R23" in (tmp_path / "matrix.csv").read_text().splitlines()[0]
+    for form, again in loaded.items():
+        assert f"right wing as {form}" in again.source
+        for a, b in zip(case.wings, again.wings, strict=True):
+            np.testing.assert_allclose(b.rotation, a.rotation, rtol=0, atol=1e-12, err_msg=form)
+            np.testing.assert_allclose(b.angular_velocity, a.angular_velocity, rtol=0,
+                                       atol=1e-9 * np.abs(a.angular_velocity).max())
+            np.testing.assert_allclose(b.force, a.force, rtol=0, atol=1e-18)
+            np.testing.assert_allclose(b.moment, a.moment, rtol=0, atol=1e-20)
+
+
+def test_left_wing_vectors_are_physical(tmp_path):
+    """A left wing moving as the mirror image of the right one: its physical
+    span/chord are the right's with X negated, and it loads to the same eq 2.1
+    angles (the numbers of the spec's worked example)."""
+    right_span, right_chord = [0.8660254037844387, 0.5, 0.0], [0.25, -0.4330127018922193,
+                                                               -0.8660254037844386]
+    left_span = [-right_span[0], *right_span[1:]]
+    left_chord = [-right_chord[0], *right_chord[1:]]
+    cols = ["time_s"] + [f"{s}_{v}_{x}" for s in ("right", "left") for v in ("span", "chord")
+                         for x in "xyz"]
+    cols += [f"{s}_{q}_{x}_{u}" for s in ("right", "left") for q, u in (("force", "N"),
+                                                                        ("moment", "Nm"))
+             for x in "xyz"]
+    rows = [",".join(cols)] + [",".join(map(repr, [0.001 * k, *right_span, *right_chord,
+                                                   *left_span, *left_chord] + [0.0] * 12))
+                               for k in range(3)]
+    (tmp_path / "c.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "c.json").write_text(json.dumps(
+        {"density_kg_m3": 1.2, "wing_length_m": 0.05, "mean_chord_m": 0.02,
+         "frequency_hz": 25.0, "stroke_plane_angle_rad": 0.0, "sides": ["right", "left"],
+         "periodic": False}))
+    case = load_plain(tmp_path)
+    from mjflap.cases.case import eq21_angles
+
+    for w in case.wings:
+        phi, theta, alpha = eq21_angles(w.rotation)
+        np.testing.assert_allclose([phi[0], theta[0], alpha[0]],
+                                   [math.radians(30), 0.0, math.radians(60)], atol=1e-15)
+
+
+def _vector_case(tmp_path, span, chord, *, theta_sp=0.0, extra=None):
+    cols = ["time_s"] + [f"right_{v}_{x}" for v in ("span", "chord") for x in "xyz"]
+    cols += [f"right_{q}_{x}_{u}" for q, u in (("force", "N"), ("moment", "Nm")) for x in "xyz"]
+    n = len(span)
+    rows = [",".join(cols + list(extra or {}))]
+    for k in range(n):
+        rows.append(",".join(map(repr, [0.001 * k, *span[k], *chord[k]] + [0.0] * 6
+                                 + [v[k] for v in (extra or {}).values()])))
+    (tmp_path / "c.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "c.json").write_text(json.dumps(
+        {"density_kg_m3": 1.2, "wing_length_m": 0.05, "mean_chord_m": 0.02,
+         "frequency_hz": 25.0, "stroke_plane_angle_rad": theta_sp, "sides": ["right"],
+         "periodic": False}))
+    return tmp_path
+
+
+def test_bad_orientation_inputs_name_the_row(tmp_path):
+    span = [[1.0, 0.0, 0.0]] * 4
+    chord = [[0.0, -1.0, 0.0]] * 4
+    load_plain(_vector_case(tmp_path, span, chord))
+    long = [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.05, 0.0, 0.0], [1.0, 0.0, 0.0]]
+    with pytest.raises(InputError, match=r"c\.csv: columns right_span_x\.\.right_chord_z: row "
+                       r"at line 4, time_s = 0\.002: the span vector is not of unit length "
+                       r"\(got 0\.05"):
+        load_plain(_vector_case(tmp_path, long, chord))
+    skew = [[0.0, -1.0, 0.0], [0.0, -1.0, 0.0], [0.1, -math.sqrt(0.99), 0.0], [0.0, -1.0, 0.0]]
+    with pytest.raises(InputError, match=r"line 4.*not perpendicular"):
+        load_plain(_vector_case(tmp_path, span, skew))
+    # the span along the stroke-plane normal: eq 2.1's angles cannot rebuild it
+    up = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]
+    side = [[0.0, -1.0, 0.0], [-0.6, -0.8, 0.0], [0.0, -1.0, 0.0], [0.0, -1.0, 0.0]]
+    with pytest.raises(InputError, match=r"line 3, time_s = 0\.001: the orientation is not "
+                       r"reproduced by eq 2\.1 angles to 1e-09.*stroke-plane normal"):
+        load_plain(_vector_case(tmp_path, up, side))
+    load_plain(_vector_case(tmp_path, up, side, theta_sp=0.5))  # tilted: fine
+    extra = {"right_phi_rad": [0.0] * 4}
+    with pytest.raises(InputError, match=r"c\.csv: the right wing's orientation is given as "
+                       r"both angles .* and vectors"):
+        load_plain(_vector_case(tmp_path, span, chord, extra=extra))
+
+
+def test_bad_quaternion_and_matrix(tmp_path):
+    (tmp_path / "a").mkdir()
+    folder, _ = _write(tmp_path / "a", sides=("right",))
+    case = load_plain(folder)
+    for form, column, value, match in (
+            ("quaternion", "right_qx", 0.5, "quaternion is not of unit length"),
+            ("matrix", "right_R11", 0.9, "not orthonormal")):
+        csv_path, _ = save_plain(case, tmp_path / form, orientation=form)
+        lines = csv_path.read_text().splitlines()
+        k = lines[0].split(",").index(column)
+        cells = lines[7].split(",")
+        cells[k] = repr(float(cells[k]) + value)
+        lines[7] = ",".join(cells)
+        csv_path.write_text("\n".join(lines) + "\n")
+        with pytest.raises(InputError, match=rf"{form}\.csv: columns .*: row at line 8.*{match}"):
+            load_plain(csv_path)
+    csv_path, _ = save_plain(case, tmp_path / "refl", orientation="matrix")
+    lines = csv_path.read_text().splitlines()
+    header = lines[0].split(",")
+    for row in range(1, len(lines)):
+        cells = lines[row].split(",")
+        for j in "123":
+            k = header.index(f"right_R1{j}")
+            cells[k] = repr(-float(cells[k]))
+        lines[row] = ",".join(cells)
+    csv_path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r"row at line 2.*reflection"):
+        load_plain(csv_path)
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(q=st.lists(st.floats(-1, 1), min_size=4, max_size=4),
+       theta_sp=st.floats(-1.5, 1.5))
+def test_any_rotation_converts_to_eq21_angles_and_back(q, theta_sp):
+    """Property: a random rotation in each form -> eq 2.1 angles rebuilds it to
+    1e-12 (away from the stroke-plane normal)."""
+    from mjflap.cases.orientation import (
+        eq21_from_rotation,
+        quaternion_from_rotation,
+        rotation_from_matrix,
+        rotation_from_quaternion,
+        rotation_from_vectors,
+    )
+    from mjflap.core.kinematics import rotation_wing_to_global
+
+    q = np.array(q)
+    assume(np.linalg.norm(q) > 0.1)
+    rot = rotation_from_quaternion((q / np.linalg.norm(q))[None])
+    normal = np.array([0.0, -math.sin(theta_sp), math.cos(theta_sp)])
+    assume(abs(rot[0, :, 2] @ normal) < 1 - 1e-6)
+    for form in (rot, rotation_from_vectors(rot[:, :, 2], -rot[:, :, 0]),
+                 rotation_from_matrix(rot),
+                 rotation_from_quaternion(quaternion_from_rotation(rot))):
+        np.testing.assert_allclose(form, rot, rtol=0, atol=1e-14)
+        phi, theta, alpha = eq21_from_rotation(form, theta_sp)
+        np.testing.assert_allclose(rotation_wing_to_global(theta_sp, phi, theta, alpha), rot,
+                                   rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------
+# built-in cases both ways (issue 9, item 2)
+# --------------------------------------------------------------------------
+
+KEYS = [(m, k) for m in ("ciqsm", "bem")
+        for k in ("force_error", "power_error", "force_pcc", "power_pcc")]
+
+
+def _stroke_plane_frame(name):
+    """WABBIT's eq 2.1 base frame of the run (body x stroke plane), from its
+    PARAMS.ini, through the importer's own base_frame."""
+    from mjflap.cases.wabbit import base_frame, read_ini
+
+    ini = read_ini(DATA_DIR / name / "PARAMS.ini")
+    eta = math.radians(float(ini.get("Insects", "eta0").strip(" ;").split()[0]))
+    ypr = np.radians([float(x) for x in ini.get("Insects", "yawpitchroll_0").replace(
+        "(/", "").replace("/)", "").replace(",", " ").strip(" ;").split()])
+    return base_frame(ypr[2], ypr[1], ypr[0], eta)[0]
+
+
+@pytest.mark.parametrize("name", ["musca_phi129.76_phim10.34_dTau0.00", "bumblebee_forward"])
+def test_builtin_case_saved_both_ways_validates_the_same(tmp_path, name):
+    """A built-in WABBIT case saved as eq 2.1 angles and as span/chord vectors
+    (and quaternions, matrices) gives the same validation numbers to 1e-6.
+    Saved in its stroke-plane frame, the plain reading also reproduces the
+    importer's own numbers (README table) to 3e-4: the plain path (angles ->
+    splines -> eq 2.2) against WABBIT's logged angular velocities."""
+    from mjflap.cases.fitting import prepare
+    from mjflap.cases.validation import validate
+
+    case = builtin_case(name)
+    reference = validate([prepare(case, skip_cycles=1)])
+    framed = case.in_lab_frame(_stroke_plane_frame(name).T)
+    results = {}
+    for form in FORMS:
+        _, json_path = save_plain(framed, tmp_path / form, orientation=form)
+        results[form] = validate([prepare(load_plain(json_path), skip_cycles=1)])
+    for form, out in results.items():
+        for m, k in KEYS:
+            assert out[m][k] == pytest.approx(results["angles"][m][k], abs=1e-6), (form, m, k)
+            assert out[m][k] == pytest.approx(reference[m][k], abs=3e-4), (form, m, k)
+        assert out["fitted"][case.name]["skipped_cycles"] == 1
+
+
+def test_unknown_columns_and_fields_are_refused(tmp_path):
+    folder, _ = _write(tmp_path, edit=lambda c: c.__setitem__("power_w", c["time_s"]))
+    with pytest.raises(InputError, match=r"run\.csv: unknown column 'power_w'"):
+        load_plain(folder)
+    folder, _ = _write(tmp_path, edit=lambda c: c.__setitem__("x_body_angle", c["time_s"]))
+    load_plain(folder)  # x_ columns are the user's own
+    folder, _ = _write(tmp_path, sides=("right", "left"),
+                       meta_edit=lambda m: m.__setitem__("sides", ["right"]))
+    with pytest.raises(InputError, match=r"run\.csv: column 'left_phi_rad' is for the left "
+                       r"wing, but the JSON's field 'sides' is \['right'\]"):
+        load_plain(folder)
+    folder, _ = _write(tmp_path, meta_edit=lambda m: m.__setitem__("periodc", True))
+    with pytest.raises(InputError, match=r"run\.json: unknown field\(s\) 'periodc'"):
+        load_plain(folder)
+
+
+def test_save_plain_does_not_overwrite(tmp_path):
+    folder, _ = _write(tmp_path)
+    case = load_plain(folder)
+    save_plain(case, tmp_path / "out")
+    with pytest.raises(InputError, match=r"out\.csv: exists; not overwritten"):
+        save_plain(case, tmp_path / "out")
+    save_plain(case, tmp_path / "out", overwrite=True)
+
+
+def test_save_plain_rotates_a_left_wing_case_onto_the_plain_mirror(tmp_path):
+    """bumblebee_forward's mirror is diag(1, -1, 1): save_plain writes it in a lab
+    frame turned about Z so that the mirror is X -> -X; the physical content is
+    unchanged (vertical force, power, wing-frame pivot velocity, force, omega)."""
+    case = builtin_case("bumblebee_forward")
+    _, json_path = save_plain(case, tmp_path / "bee")
+    again = load_plain(json_path)
+    np.testing.assert_array_equal(again.mirror, PLAIN_MIRROR)
+    np.testing.assert_allclose(again.vertical_force(), case.vertical_force(), rtol=0,
+                               atol=1e-13)
+    np.testing.assert_array_equal(again.power, case.power)
+    for a, b in zip(case.wings, again.wings, strict=True):
+        np.testing.assert_allclose(b.pivot_velocity, a.pivot_velocity, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(b.angular_velocity, a.angular_velocity, rtol=0,
+                                   atol=2e-4 * np.abs(a.angular_velocity).max())
+        np.testing.assert_allclose(np.einsum("nji,nj->ni", b.rotation, b.force),  # wing frame
+                                   np.einsum("nji,nj->ni", a.rotation, a.force), rtol=0,
+                                   atol=1e-12)
