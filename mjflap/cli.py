@@ -29,7 +29,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
         res = validation.subsample(fit, sizes, args.trials, seed=args.seed)
         out = {"subsampling": res.quartiles(), "trials": args.trials, "seed": args.seed,
                "cases": [p.name for p in fit], "bem": res.bem,
-               "fitted": {p.name: p.counts() for p in fit},
                "quartiles": "q25, median, q75: 25th, 50th, 75th percentile over the trials "
                             "that could be fitted; rank_deficient_trials: subsets that could "
                             "not identify the coefficients (left out)"}
@@ -59,10 +58,6 @@ def _print_validation(out: dict) -> None:
         print(f"{model:6s} force_error {s['force_error']:7.2%}  power_error "
               f"{s['power_error']:7.2%}  force_pcc {s['force_pcc']:.4f}  "
               f"power_pcc {s['power_pcc']:.4f}")
-    for role in ("fitted", "judged"):
-        for name, c in out.get(role, {}).items():
-            print(f"{role} {name}: {c['cycles']:.4g} wingbeats, {c['samples']} samples, "
-                  f"{c['skipped_cycles']} skipped; {c['periodic_note']}")
 
 
 def _hawkmoth_coefficients(spec: str):

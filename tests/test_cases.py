@@ -388,7 +388,6 @@ def test_builtin_case_saved_both_ways_validates_the_same(tmp_path, name):
         for m, k in KEYS:
             assert out[m][k] == pytest.approx(results["angles"][m][k], abs=1e-6), (form, m, k)
             assert out[m][k] == pytest.approx(reference[m][k], abs=3e-4), (form, m, k)
-        assert out["fitted"][case.name]["skipped_cycles"] == 1
 
 
 def test_unknown_columns_and_fields_are_refused(tmp_path):

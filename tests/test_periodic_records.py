@@ -97,35 +97,33 @@ def test_cycle_means_are_unbiased(tmp_path):
     assert per.vertical_truth.mean() == pytest.approx(MEAN_LIFT, rel=1e-12)
     assert per.power_truth.mean() == pytest.approx(0.015, rel=1e-12)
     assert abs(tra.vertical_truth.mean() / MEAN_LIFT - 1) > 1e-3
-    assert per.time.size == 1000 and per.skipped_cycles == 0
+    assert per.time.size == 1000 and per.case.cycles == pytest.approx(1.0)
 
 
-def test_single_wingbeat_is_a_valid_case_and_reports_its_counts(tmp_path):
+def test_single_wingbeat_is_a_valid_case(tmp_path):
+    """One periodic wingbeat survives the CLI's default --skip-cycles 1 whole
+    (nothing to skip), is fitted and judged; the same rows as a transient are
+    refused with the fix named."""
     folder = _write(tmp_path / "one", _half_open(), periodic=True)
     p = prepare(load_plain(folder), skip_cycles=1)  # the CLI default skip
-    counts = p.counts()
-    assert counts == {"cycles": pytest.approx(1.0), "samples": 80, "grid_samples": 1000,
-                      "skipped_cycles": 0, "periodic": True,
-                      "periodic_note": "declared: 1 wingbeat, 80 rows, half-open"}
+    assert len(p.time) == 1000 and p.case.samples == 80
+    assert p.case.cycles == pytest.approx(1.0) and p.case.periodic
+    assert p.case.periodic_note == "declared: 1 wingbeat, 80 rows, half-open"
     out = validate([p])
-    assert out["fitted"] == {"run": counts} and out["judged"] == {"run": counts}
-    # the same single wingbeat as a transient: the default skip leaves nothing, said so
+    assert out["bem"]["cases"]["run"]["mean_vertical_force_truth"] == pytest.approx(
+        MEAN_LIFT, rel=1e-12)
     folder = _write(tmp_path / "tr", _half_open(), periodic=False)
     with pytest.raises(InputError, match=r"covers 0\.9875 wingbeat.*skipping 1.*\"periodic\": "
                        r"true"):
         prepare(load_plain(folder), skip_cycles=1)
 
 
-def test_cli_reports_cycles_and_samples(tmp_path, capsys):
-    folder = _write(tmp_path / "one", _half_open(n=80, beats=3), periodic=True)
+def test_cli_validates_a_periodic_case_with_the_default_skip(tmp_path, capsys):
+    folder = _write(tmp_path / "three", _half_open(n=80, beats=3), periodic=True)
     assert main(["validate", "--fit", str(folder), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["fitted"]["run"]["cycles"] == pytest.approx(3.0)
-    assert out["fitted"]["run"]["samples"] == 240
-    assert out["judged"]["run"]["skipped_cycles"] == 0
-    assert main(["validate", "--fit", str(folder)]) == 0
-    text = capsys.readouterr().out
-    assert "fitted run: 3 wingbeats, 240 samples, 0 skipped; declared: 3 wingbeats" in text
+    truth = out["ciqsm"]["cases"]["run"]["mean_vertical_force_truth"]
+    assert truth == pytest.approx(MEAN_LIFT, rel=1e-12)  # all 3 wingbeats, unbiased
 
 
 def test_multi_cycle_periodic_record_keeps_its_whole_wingbeats(tmp_path):

@@ -79,9 +79,6 @@ class PreparedCase:
         The case's total aerodynamic power [W].
     case : Case
         The case after the skipped cycles.
-    skipped_cycles : int, optional
-        Leading wingbeats dropped (0 for a periodic case, which has no
-        impulsive start).
     """
 
     name: str
@@ -95,24 +92,6 @@ class PreparedCase:
     vertical_truth: np.ndarray
     power_truth: np.ndarray
     case: Case
-    skipped_cycles: int = 0
-
-    def counts(self) -> dict:
-        """What was fitted or judged of the case, for reports.
-
-        Returns
-        -------
-        dict
-            ``cycles`` (wingbeats covered after the skip), ``samples`` (the
-            case's own samples in them), ``grid_samples`` (uniform samples
-            fitted/judged), ``skipped_cycles``, ``periodic`` and
-            ``periodic_note`` (:attr:`mjflap.cases.case.Case.periodic_note`).
-        """
-        return {"cycles": self.case.cycles, "samples": self.case.samples,
-                "grid_samples": int(len(self.time)), "skipped_cycles": self.skipped_cycles,
-                "periodic": self.case.periodic,
-                "periodic_note": self.case.periodic_note or ("periodic" if self.case.periodic
-                                                             else "not periodic")}
 
     @property
     def mean_vertical(self) -> np.ndarray:
@@ -193,8 +172,8 @@ def prepare(case: Case, *, skip_cycles: int = 0,
     case : Case
         The high-fidelity case.
     skip_cycles : int, optional
-        Wingbeats dropped at the start (the impulsive start); not applied to
-        a periodic case (:attr:`mjflap.cases.case.Case.periodic`).
+        Wingbeats dropped at the start (the impulsive start); none of a
+        periodic case (:attr:`mjflap.cases.case.Case.periodic`), which has none.
     samples_per_cycle : int, optional
         Uniform samples per wingbeat.
 
@@ -210,18 +189,19 @@ def prepare(case: Case, *, skip_cycles: int = 0,
         wingbeat is left.
     """
     check_finite(case)
-    skipped = 0 if case.periodic else skip_cycles
-    if skipped and case.cycles - skipped < 0.5:
+    if case.periodic:
+        skip_cycles = 0
+    elif skip_cycles and case.cycles - skip_cycles < 0.5:
         raise InputError(f"case {case.name!r}: covers {case.cycles:.4g} wingbeat(s); skipping "
-                         f"{skipped} leaves less than half a wingbeat (for one periodic "
+                         f"{skip_cycles} leaves less than half a wingbeat (for one periodic "
                          "wingbeat say \"periodic\": true in the case JSON; else skip fewer "
                          "cycles)")
-    if skipped:
-        case = case.cycles_between(skipped + 1)
+    if skip_cycles:
+        case = case.cycles_between(skip_cycles + 1)
     t = _uniform(case, samples_per_cycle)
     if len(t) < samples_per_cycle // 2:
         raise InputError(f"case {case.name!r}: less than half a wingbeat left after "
-                         f"skipping {skipped} cycle(s)")
+                         f"skipping {skip_cycles} cycle(s)")
     weights = StripWeights.from_planform(case.planform)
     scales = case.density * shape_scales(case.planform)
     fs, ts, vs, ps, vert, tip = [], [], [], [], [], []
@@ -256,8 +236,7 @@ def prepare(case: Case, *, skip_cycles: int = 0,
         force_design=f_all[:, :9] * scales[:9] / norm_f, force_target=f_all[:, 9] / norm_f,
         torque_design=t_all[:, :18] * scales[9:] / norm_t, torque_target=t_all[:, 18] / norm_t,
         vertical=sum(vs) * scales[:9], power=sum(ps) * scales[9:],
-        vertical_truth=sum(vert), power_truth=_interp(t, case.time, case.power), case=case,
-        skipped_cycles=skipped)
+        vertical_truth=sum(vert), power_truth=_interp(t, case.time, case.power), case=case)
 
 
 @dataclass(frozen=True)

@@ -177,9 +177,7 @@ def validate(fit_cases: list[PreparedCase], predict_cases: list[PreparedCase] | 
     -------
     dict
         ``{"ciqsm": summary, "bem": summary}`` (:func:`summary`); the CIQSM
-        block adds ``fit_cases`` and the 27 dimensionless ``coefficients``;
-        ``fitted`` and ``judged`` give per case the wingbeats and samples used
-        (:meth:`~mjflap.cases.fitting.PreparedCase.counts`).
+        block adds ``fit_cases`` and the 27 dimensionless ``coefficients``.
     """
     judge = predict_cases or fit_cases
     res = fit(fit_cases)
@@ -188,8 +186,6 @@ def validate(fit_cases: list[PreparedCase], predict_cases: list[PreparedCase] | 
     out = {"ciqsm": summary(ciqsm), "bem": summary(base)}
     out["ciqsm"]["fit_cases"] = [p.name for p in fit_cases]
     out["ciqsm"]["coefficients"] = res.nondimensional.tolist()
-    out["fitted"] = {p.name: p.counts() for p in fit_cases}
-    out["judged"] = {p.name: p.counts() for p in judge}
     return out
 
 
