@@ -172,14 +172,15 @@ def prepare(case: Case, *, skip_cycles: int = 0,
     case : Case
         The high-fidelity case.
     skip_cycles : int, optional
-        Wingbeats dropped at the start (the impulsive start).
+        Wingbeats dropped at the start (the impulsive start); none of a
+        periodic case (:attr:`mjflap.cases.case.Case.periodic`), which has none.
     samples_per_cycle : int, optional
         Uniform samples per wingbeat.
 
     Returns
     -------
     PreparedCase
-        From wingbeat ``skip_cycles + 1`` on.
+        From wingbeat ``skip_cycles + 1`` on (a periodic case whole).
 
     Raises
     ------
@@ -188,6 +189,13 @@ def prepare(case: Case, *, skip_cycles: int = 0,
         wingbeat is left.
     """
     check_finite(case)
+    if case.periodic:
+        skip_cycles = 0
+    elif skip_cycles and case.cycles - skip_cycles < 0.5:
+        raise InputError(f"case {case.name!r}: covers {case.cycles:.4g} wingbeat(s); skipping "
+                         f"{skip_cycles} leaves less than half a wingbeat (for one periodic "
+                         "wingbeat say \"periodic\": true in the case JSON; else skip fewer "
+                         "cycles)")
     if skip_cycles:
         case = case.cycles_between(skip_cycles + 1)
     t = _uniform(case, samples_per_cycle)
