@@ -111,31 +111,62 @@ def test_pivots_mirror_and_sit_forward_above_com(model):
 
 
 def test_mass_is_body_plus_two_wings(model, morph):
-    # 1.579 g body (Willmott & Ellington 1997; Nakata et al. 2015, section 4)
-    assert model.body("thorax").mass[0] == pytest.approx(1.579e-3, rel=1e-6)
+    """Total 1579 mg (Nakata et al. 2015 section 4; Willmott & Ellington 1997),
+    one wing 47/1648 of it (Berman & Wang 2007 Table 2: 47 mg of 1648 mg)."""
     wing = model.body("wing_right").mass[0]
-    assert wing == pytest.approx(morph.wing_mass, rel=1e-6)
-    assert model.body("wing_left").mass[0] == pytest.approx(wing, rel=1e-6)
-    assert model.body_subtreemass[model.body("thorax").id] == pytest.approx(
-        1.579e-3 + 2 * wing, rel=1e-6)
+    assert wing == pytest.approx(1.579e-3 * 47.0 / 1648.0, rel=1e-12)
+    assert wing == pytest.approx(45.03e-6, abs=0.01e-6)
+    assert model.body("wing_left").mass[0] == pytest.approx(wing, rel=1e-12)
+    assert model.body("thorax").mass[0] == pytest.approx(1.579e-3 - 2 * wing, rel=1e-12)
+    assert model.body_subtreemass[model.body("thorax").id] == pytest.approx(1.579e-3, rel=1e-12)
+    assert morph.total_mass == pytest.approx(1.579e-3, rel=1e-12)
 
 
-def test_wing_inertia_matches_planform_integrals(morph):
-    """Thin-plate inertia about the pivot equals a brute-force area integral."""
+def test_wing_flapping_inertia_is_the_scaled_source(morph):
+    """int z^2 dm about the pivot (wing-frame x axis: in the wing plane, across
+    the span) = 1.84e-8 kg m^2 (Berman & Wang 2007, 47 mg, R = 51.9 mm) scaled
+    by mass and by (R / 51.9 mm)^2; below the uniform plate's despite the
+    larger mass (mass toward the root)."""
     pf = hawkmoth_planform()
-    inertia = morphology.wing_inertia(pf, morph.wing_mass, thickness=0.0)
+    inertia = morphology.wing_inertia(pf, morph.wing_mass, 0.0, morph.wing_radius_of_gyration)
+    source = 1.84e-8 * (morph.wing_mass / 47e-6) * (pf.length / 51.9e-3) ** 2
+    assert inertia.inertia_pivot[0, 0] == pytest.approx(source, rel=1e-10)
+    assert inertia.inertia_pivot[0, 0] == pytest.approx(1.527e-8, abs=0.001e-8)
+    uniform = morphology.wing_inertia(pf, morph.wing_mass, 0.0)
+    assert inertia.inertia_pivot[0, 0] < 0.6 * uniform.inertia_pivot[0, 0]
+    assert inertia.density_decay > 0 and inertia.com[2] < uniform.com[2]
+    # the strip densities follow exp(-lambda r / R) and integrate to the mass
+    sd = inertia.strip_density
+    assert np.sum(sd * pf.chord * pf.dr) == pytest.approx(morph.wing_mass, rel=1e-12)
+    np.testing.assert_allclose(np.log(sd[1:] / sd[:-1]),
+                               -inertia.density_decay * np.diff(pf.r) / pf.length, rtol=1e-9)
+    with pytest.raises(InputError, match="wing_radius_of_gyration"):
+        morphology.wing_inertia(pf, morph.wing_mass, 0.0, 2 * pf.length)
+
+
+@pytest.mark.parametrize("graded", [False, True])
+def test_wing_inertia_matches_planform_integrals(morph, graded):
+    """Thin-plate inertia about the pivot equals a brute-force area integral
+    (uniform plate, and the packaged moth's exponential spanwise density)."""
+    pf = hawkmoth_planform()
+    k = morph.wing_radius_of_gyration if graded else None
+    inertia = morphology.wing_inertia(pf, morph.wing_mass, thickness=0.0, radius_of_gyration=k)
     # fine sampling of the strips: 200 chordwise x 20 spanwise points per strip
     u = (np.arange(200) + 0.5) / 200
     v = (np.arange(20) + 0.5) / 20 - 0.5
     x = pf.x_te[:, None, None] + pf.chord[:, None, None] * u[None, :, None]
     z = pf.r[:, None, None] + pf.dr[:, None, None] * v[None, None, :]
-    w = (pf.chord * pf.dr)[:, None, None] / (200 * 20) * morph.wing_mass / pf.area
+    density = np.exp(-inertia.density_decay * pf.r / pf.length)  # per strip (module doc)
+    density *= morph.wing_mass / np.sum(density * pf.chord * pf.dr)
+    w = (density * pf.chord * pf.dr)[:, None, None] / (200 * 20)
     x, z, w = np.broadcast_arrays(x, z, w)
     ref = np.array([[np.sum(w * z * z), 0, -np.sum(w * x * z)],
                     [0, np.sum(w * (x * x + z * z)), 0],
                     [-np.sum(w * x * z), 0, np.sum(w * x * x)]])
     np.testing.assert_allclose(inertia.inertia_pivot, ref, rtol=1e-4, atol=1e-16)
     assert inertia.com[2] == pytest.approx(np.sum(w * z) / morph.wing_mass, rel=1e-9)
+    if not graded:
+        return
     # the compiled model carries the same inertia (about the pivot, wing frame)
     model = M.load_model()
     body = model.body("wing_right")
@@ -145,7 +176,8 @@ def test_wing_inertia_matches_planform_integrals(morph):
     ic = rot @ np.diag(body.inertia) @ rot.T
     c = body.ipos
     ip = ic + morph.wing_mass * (c @ c * np.eye(3) - np.outer(c, c))
-    np.testing.assert_allclose(ip, inertia.inertia_pivot, rtol=1e-4, atol=1e-14)
+    full = morph.wing_inertia().inertia_pivot
+    np.testing.assert_allclose(ip, full, rtol=1e-4, atol=1e-14)
 
 
 def test_random_controls_no_warnings(model):

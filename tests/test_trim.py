@@ -188,10 +188,10 @@ def test_cli_trim_model_asymmetric_is_input_error(tmp_path, capsys, morph):
 
 def test_infeasible_reason_is_deterministic(bem, morph):
     """Same inputs, same message (the CLI prints it; note for the lead: 'weight
-    support saturates at 59.91 mN (weight 162.6 mN, ratio 0.368); with frequency
+    support saturates at 59.91 mN (weight 154.9 mN, ratio 0.387); with frequency
     at its upper bound 50 Hz')."""
     a = trim.trim(bem, morph, mass_scale=10.0)
     b = trim.trim(bem, morph, mass_scale=10.0)
     assert a.reason == b.reason
-    assert "saturates at 59.91 mN (weight 162.6 mN, ratio 0.368)" in a.reason
+    assert "saturates at 59.91 mN (weight 154.9 mN, ratio 0.387)" in a.reason
     assert a.reason.endswith("with frequency at its upper bound 50 Hz")

@@ -45,8 +45,10 @@ from mjflap.core.wing import Planform, beta_chord, hawkmoth_planform
 from mjflap.errors import InputError
 
 __all__ = ["BUMBLEBEE", "HAWKMOTH_BODY_ANGLE", "HAWKMOTH_BODY_DIAMETER", "HAWKMOTH_BODY_LENGTH",
-           "HAWKMOTH_BODY_MASS", "HAWKMOTH_PIVOT", "HAWKMOTH_WING_MASS_FRACTION",
-           "HAWKMOTH_WING_THICKNESS", "M_MAP", "BodyGeometry", "Morphology", "WingInertia",
+           "HAWKMOTH_BODY_MASS", "HAWKMOTH_PIVOT", "HAWKMOTH_WING_GYRATION_RATIO",
+           "HAWKMOTH_WING_MASS", "HAWKMOTH_WING_MASS_FRACTION", "HAWKMOTH_WING_THICKNESS",
+           "MANDUCA_INSECT_MASS", "MANDUCA_WING_INERTIA", "MANDUCA_WING_LENGTH",
+           "MANDUCA_WING_MASS", "M_MAP", "BodyGeometry", "Morphology", "WingInertia",
            "body_geometry", "body_inertia", "bumblebee_morphology", "hawkmoth_morphology",
            "parallel_axis", "servo_gains", "wing_inertia"]
 
@@ -75,6 +77,13 @@ class Morphology:
         Mass of the body without wings [kg] (the thorax body).
     wing_mass : float
         Mass of ONE wing (fore- and hindwing moving together) [kg].
+    wing_radius_of_gyration : float or None, default None
+        Radius of gyration k [m] of one wing's mass about the axis through the
+        pivot that lies in the wing plane perpendicular to the span (wing
+        frame x, eq 2.1): ``m k^2 = int z^2 dm``, the flapping moment of
+        inertia. None: uniform areal density. Otherwise the areal density
+        falls off (or rises) exponentially along the span, uniform along each
+        chord, with the rate that gives this k (:func:`wing_inertia`).
     planform : Planform
         Strip description of one wing, wing frame (eq 2.1;
         :mod:`mjflap.core.wing`).
@@ -124,6 +133,7 @@ class Morphology:
     stroke_plane_angle: float
     body_angle: float
     hover_kinematics: WingKinematics = field(repr=False)
+    wing_radius_of_gyration: float | None = None
     hover_height: float = 0.1
     timestep: float = 1e-4
     servo_frequency: float = 1000.0
@@ -140,6 +150,10 @@ class Morphology:
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"Morphology.{key} must be a finite number > 0, got {value!r}")
+        k = self.wing_radius_of_gyration
+        if k is not None and not (isinstance(k, (int, float)) and math.isfinite(k) and k > 0):
+            raise InputError(f"Morphology.wing_radius_of_gyration must be None or a finite "
+                             f"number > 0 [m], got {k!r}")
         for key in ("joint_armature", "joint_damping", "hover_height"):
             value = getattr(self, key)
             if not (math.isfinite(value) and value >= 0):
@@ -170,6 +184,18 @@ class Morphology:
         """Body plus two wings [kg]."""
         return self.body_mass + 2.0 * self.wing_mass
 
+    def wing_inertia(self) -> WingInertia:
+        """Mass properties of one wing (:func:`wing_inertia` of this insect's fields).
+
+        Returns
+        -------
+        WingInertia
+            Centre of mass and inertia about it and about the pivot, wing
+            frame (eq 2.1) [m, kg m^2].
+        """
+        return wing_inertia(self.planform, self.wing_mass, self.wing_thickness,
+                            radius_of_gyration=self.wing_radius_of_gyration)
+
     def with_(self, **changes) -> Morphology:
         """A copy with some fields changed (validated again).
 
@@ -190,14 +216,36 @@ class Morphology:
 # Presets
 # --------------------------------------------------------------------------
 
-#: Manduca sexta body mass 1.579 g (Willmott & Ellington 1997a; the mass used
-#: by Nakata et al. 2015, section 4) [kg].
-HAWKMOTH_BODY_MASS = PAPER_MOTH_MASS
-#: Mass of one wing pair (fore + hindwing of one side) as a fraction of body
-#: mass. APPROXIMATE: the wings of Manduca make up a few per cent of body mass
-#: (Willmott & Ellington 1997b, morphology); the exact table value could not be
-#: checked here, so 2.5 % per side (5 % for all four wings) is used.
-HAWKMOTH_WING_MASS_FRACTION = 0.025
+#: Hawkmoth (Manduca sexta) morphology of Berman & Wang (2007, J. Fluid Mech.
+#: 582, 153-168, Table 2, from Willmott & Ellington 1997): insect mass 1648 mg,
+#: mass of ONE wing (fore + hindwing of a side) 47 mg, wing length 51.9 mm
+#: (mean chord 18.26 mm), wing moment of inertia 0.184 g cm^2 [SI: kg, m,
+#: kg m^2]. Read from a public reimplementation of that paper (its defaults
+#: carry exactly these numbers and apply the inertia to the flapping and
+#: deviation axes through the wing root, i.e. int r^2 dm along the span); the
+#: paper itself was not available to check.
+MANDUCA_INSECT_MASS = 1648e-6
+MANDUCA_WING_MASS = 47e-6
+MANDUCA_WING_LENGTH = 51.9e-3
+MANDUCA_WING_INERTIA = 0.184e-7
+#: One wing's mass as a fraction of the insect's total mass, 47/1648 = 2.85 %
+#: (Berman & Wang 2007, Table 2).
+HAWKMOTH_WING_MASS_FRACTION = MANDUCA_WING_MASS / MANDUCA_INSECT_MASS
+#: One wing of the paper's 1579 mg moth: the Table 2 mass fraction of the
+#: total mass, 45.03 mg [kg].
+HAWKMOTH_WING_MASS = HAWKMOTH_WING_MASS_FRACTION * PAPER_MOTH_MASS
+#: Body without wings: the paper's 1579 mg total (Nakata et al. 2015, section
+#: 4, citing Willmott & Ellington 1997) less two wings, 1488.9 mg [kg].
+HAWKMOTH_BODY_MASS = PAPER_MOTH_MASS - 2.0 * HAWKMOTH_WING_MASS
+#: Radius of gyration of the wing about the root, over the wing length:
+#: sqrt(I / m) / R = sqrt(1.84e-8 / 47e-6) / 51.9 mm = 0.381 (Berman & Wang
+#: 2007, Table 2). For geometrically similar wings of the same relative mass
+#: distribution k scales with R, so the model's wing (R = 48.3 mm, Nakata et
+#: al. 2015 Table 1) gets k = 0.381 R = 18.4 mm and I = m k^2 = 1.53e-8 kg m^2.
+#: A uniform plate of the planform would have k = 0.51 R (its area moment
+#: r2): the real wing's mass sits toward the root (veins, the thick costa).
+HAWKMOTH_WING_GYRATION_RATIO = (math.sqrt(MANDUCA_WING_INERTIA / MANDUCA_WING_MASS)
+                                / MANDUCA_WING_LENGTH)
 #: Body length of an adult Manduca sexta, ~45 mm (approximate, adult moths
 #: measure 40-50 mm); body diameter ~11 mm (approximate, thorax width) [m].
 HAWKMOTH_BODY_LENGTH = 45e-3
@@ -218,8 +266,11 @@ HAWKMOTH_WING_THICKNESS = 0.1e-3
 def hawkmoth_morphology() -> Morphology:
     """The hovering hawkmoth (*Manduca sexta*) of Nakata et al. (2015).
 
-    Body mass 1.579 g (section 4), the hawkmoth planform and the Table 1 hover
-    kinematics (:func:`mjflap.core.kinematics.hover_kinematics`, stroke plane
+    Total mass 1.579 g (section 4): two wings of :data:`HAWKMOTH_WING_MASS`
+    (45.03 mg, the Berman & Wang 2007 mass fraction) and the body the rest;
+    the wing's flapping radius of gyration :data:`HAWKMOTH_WING_GYRATION_RATIO`
+    times R (Berman & Wang 2007 inertia, scaled). The hawkmoth planform and
+    the Table 1 hover kinematics (:func:`mjflap.core.kinematics.hover_kinematics`, stroke plane
     -15 deg), the other numbers from the ``HAWKMOTH_*`` constants of this
     module (each with its source).
 
@@ -229,11 +280,13 @@ def hawkmoth_morphology() -> Morphology:
         The preset behind the packaged ``models/hawkmoth.xml``.
     """
     kin = hover_kinematics()
+    planform = hawkmoth_planform()
     return Morphology(
         name="hawkmoth",
         body_mass=HAWKMOTH_BODY_MASS,
-        wing_mass=HAWKMOTH_WING_MASS_FRACTION * HAWKMOTH_BODY_MASS,
-        planform=hawkmoth_planform(),
+        wing_mass=HAWKMOTH_WING_MASS,
+        wing_radius_of_gyration=HAWKMOTH_WING_GYRATION_RATIO * planform.length,
+        planform=planform,
         wing_thickness=HAWKMOTH_WING_THICKNESS,
         body_length=HAWKMOTH_BODY_LENGTH,
         body_diameter=HAWKMOTH_BODY_DIAMETER,
@@ -309,7 +362,7 @@ def bumblebee_morphology() -> Morphology:
 
 @dataclass(frozen=True, kw_only=True)
 class WingInertia:
-    """Mass properties of a thin uniform plate of the planform, wing frame (eq 2.1).
+    """Mass properties of a thin plate of the planform, wing frame (eq 2.1).
 
     Parameters
     ----------
@@ -320,22 +373,64 @@ class WingInertia:
     inertia_com : ndarray, shape (3, 3)
         Inertia about the centre of mass, wing axes [kg m^2].
     inertia_pivot : ndarray, shape (3, 3)
-        Inertia about the pivot, wing axes [kg m^2].
+        Inertia about the pivot, wing axes [kg m^2]. ``[0, 0]`` is the
+        flapping moment ``int z^2 dm`` (+ the thickness term) about the
+        in-plane axis perpendicular to the span, ``[1, 1]`` about the normal
+        (the stroke hinge at rest), ``[2, 2]`` about the span (pitch hinge).
+    density_decay : float, default 0.0
+        lambda of the spanwise areal density ``sigma(z) ~ exp(-lambda z / R)``
+        [-] (0: uniform plate).
+    strip_density : ndarray or None, default None
+        Areal density of each strip [kg/m^2], shape (n,).
     """
 
     mass: float
     com: np.ndarray
     inertia_com: np.ndarray
     inertia_pivot: np.ndarray
+    density_decay: float = 0.0
+    strip_density: np.ndarray | None = None
 
 
-def wing_inertia(planform: Planform, mass: float, thickness: float) -> WingInertia:
-    """Mass properties of a flat wing of uniform areal density ``mass / area``.
+def _spanwise_decay(planform: Planform, k: float) -> float:
+    """lambda of ``sigma ~ exp(-lambda z / R)`` whose strips give ``int z^2 dm = m k^2``."""
+    r, dr, c = planform.r, planform.dr, planform.x_le - planform.x_te
+    r_hat = r / planform.length
+    second = r**2 + dr**2 / 12.0
 
+    def gyration2(lam: float) -> float:  # k^2 of the strips at decay lam [m^2]
+        w = c * dr * np.exp(-lam * (r_hat - 0.5))
+        return float(np.sum(w * second) / np.sum(w))
+
+    lo, hi = -200.0, 200.0  # k^2 decreases monotonically in lam
+    if not gyration2(hi) < k * k < gyration2(lo):
+        raise InputError(f"Morphology.wing_radius_of_gyration {k!r} m is outside what an "
+                         f"exponential spanwise density on planform {planform.name!r} can give "
+                         f"({gyration2(hi) ** 0.5!r} to {gyration2(lo) ** 0.5!r} m)")
+    for _ in range(200):  # bisection to machine precision
+        mid = 0.5 * (lo + hi)
+        if gyration2(mid) > k * k:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * max(1.0, abs(mid)):
+            break
+    return 0.5 * (lo + hi)
+
+
+def wing_inertia(planform: Planform, mass: float, thickness: float,
+                 radius_of_gyration: float | None = None) -> WingInertia:
+    """Mass properties of a flat wing, uniform or with a spanwise density law.
+
+    With ``radius_of_gyration`` None the areal density is uniform,
+    ``mass / area``. With a radius of gyration k the density of strip i is
+    ``sigma_i ~ exp(-lambda r_i / R)`` (uniform along the chord), lambda set
+    so that the flapping moment about the pivot ``int z^2 dm`` (the axis in
+    the wing plane perpendicular to the span, wing frame x) equals ``m k^2``.
     Exact per strip (a strip is a rectangle x in [x_te, x_le], z in
-    [r - dr/2, r + dr/2] of the wing frame); the plate thickness adds
-    ``m t^2 / 12`` to the two in-plane axes so that the inertia is strictly
-    physical.
+    [r - dr/2, r + dr/2] of the wing frame, of density sigma_i); the plate
+    thickness adds ``m t^2 / 12`` to the two in-plane axes so that the
+    inertia is strictly physical.
 
     Parameters
     ----------
@@ -345,25 +440,39 @@ def wing_inertia(planform: Planform, mass: float, thickness: float) -> WingInert
         Wing mass [kg].
     thickness : float
         Plate thickness [m] (0 for the ideal plate).
+    radius_of_gyration : float or None, default None
+        Flapping radius of gyration k about the pivot [m] (None: uniform).
 
     Returns
     -------
     WingInertia
         Centre of mass and inertia about it and about the pivot, wing frame.
+
+    Raises
+    ------
+    InputError
+        If no exponential spanwise density gives ``radius_of_gyration``.
     """
-    sigma = mass / planform.area
     r, dr, le, te = planform.r, planform.dr, planform.x_le, planform.x_te
     c = le - te
-    sxx = sigma * np.sum(dr * (le**3 - te**3) / 3.0)  # int x^2 dm
-    szz = sigma * np.sum(c * (r**2 * dr + dr**3 / 12.0))  # int z^2 dm
-    sxz = sigma * np.sum(r * dr * (le**2 - te**2) / 2.0)  # int x z dm
-    com = np.array([sigma * np.sum(dr * (le**2 - te**2) / 2.0), 0.0,
-                    sigma * np.sum(c * dr * r)]) / mass
+    if radius_of_gyration is None:
+        lam = 0.0
+        sigma = np.full(r.shape, mass / planform.area)
+    else:
+        lam = _spanwise_decay(planform, float(radius_of_gyration))
+        shape = np.exp(-lam * (r / planform.length - 0.5))
+        sigma = mass * shape / np.sum(shape * c * dr)
+    sxx = np.sum(sigma * dr * (le**3 - te**3) / 3.0)  # int x^2 dm
+    szz = np.sum(sigma * c * (r**2 * dr + dr**3 / 12.0))  # int z^2 dm
+    sxz = np.sum(sigma * r * dr * (le**2 - te**2) / 2.0)  # int x z dm
+    com = np.array([np.sum(sigma * dr * (le**2 - te**2) / 2.0), 0.0,
+                    np.sum(sigma * c * dr * r)]) / mass
     syy = mass * thickness**2 / 12.0
     second = np.array([[sxx, 0.0, sxz], [0.0, syy, 0.0], [sxz, 0.0, szz]])
     pivot = np.trace(second) * np.eye(3) - second
     shift = mass * (com @ com * np.eye(3) - np.outer(com, com))
-    return WingInertia(mass=mass, com=com, inertia_com=pivot - shift, inertia_pivot=pivot)
+    return WingInertia(mass=mass, com=com, inertia_com=pivot - shift, inertia_pivot=pivot,
+                       density_decay=lam, strip_density=sigma)
 
 
 def body_inertia(morph: Morphology) -> np.ndarray:
@@ -389,7 +498,8 @@ def servo_gains(morph: Morphology) -> dict[str, tuple[float, float]]:
     """Position and velocity gains of the wing servos, per joint kind.
 
     ``kp = I w^2``, ``kv = 2 zeta I w`` with ``w = 2 pi servo_frequency`` and
-    I the wing's moment of inertia about the hinge axis at rest (stroke: y,
+    I the wing's moment of inertia about the hinge axis at rest
+    (:meth:`Morphology.wing_inertia`; stroke: y,
     deviation: x, pitch: z of the wing frame) plus the joint armature.
 
     Parameters
@@ -402,7 +512,7 @@ def servo_gains(morph: Morphology) -> dict[str, tuple[float, float]]:
     dict of str to (float, float)
         ``stroke``, ``deviation``, ``pitch`` -> (kp [N m/rad], kv [N m s/rad]).
     """
-    inertia = wing_inertia(morph.planform, morph.wing_mass, morph.wing_thickness)
+    inertia = morph.wing_inertia()
     w = 2.0 * math.pi * morph.servo_frequency
     axes = {"stroke": 1, "deviation": 0, "pitch": 2}
     gains = {}
@@ -514,7 +624,7 @@ def body_geometry(morph: Morphology) -> BodyGeometry:
     axis_rot = rot_y(-morph.body_angle)  # body-axis frame -> level thorax (MuJoCo axes)
     to_b = M_MAP.T  # MuJoCo thorax axes -> paper axes
     pivot = to_b @ axis_rot @ np.asarray(morph.pivot, float)
-    wi = wing_inertia(morph.planform, morph.wing_mass, morph.wing_thickness)
+    wi = morph.wing_inertia()
     principal = np.diag(body_inertia(morph))  # long axis, lateral, dorsal
     rot = to_b @ axis_rot
     return BodyGeometry(pivot_right=pivot, body_mass=morph.body_mass,
