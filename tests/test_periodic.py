@@ -65,9 +65,9 @@ def test_periodic_trim_converges(orbit, averaged):
     assert orbit.timestep <= 1e-4
     # near the averaged trim, not equal to it (pinned regression values, BEM)
     assert orbit.frequency == pytest.approx(averaged.config.right.frequency, rel=0.05)
-    assert orbit.frequency == pytest.approx(26.6067, rel=1e-4)
-    assert orbit.mean_stroke == pytest.approx(-0.03847, abs=2e-4)
-    assert orbit.start.body[3] == pytest.approx(0.25663, abs=2e-4)  # theta0 [rad]
+    assert orbit.frequency == pytest.approx(25.8322, rel=1e-4)
+    assert orbit.mean_stroke == pytest.approx(-0.03804, abs=2e-4)
+    assert orbit.start.body[3] == pytest.approx(0.24619, abs=2e-4)  # theta0 [rad]
     d = orbit.to_dict()
     assert d["converged"] and set(d["unknowns"]) == set(UNKNOWNS)
     json.dumps(d)
@@ -109,19 +109,19 @@ def test_longitudinal_lateral_decoupled(floq):
 
 def test_floquet_vs_averaged_reported(coeffs, averaged, floq):
     """Reported, not forced: the longitudinal unstable oscillatory mode appears in
-    both (Floquet 3.40 +- 11.16i /s vs averaged 2.96 +- 11.63i /s); the lateral
-    block differs qualitatively (Floquet: a divergence, |mu| ~ 1.43; averaged:
-    stable), cf. Wu & Sun 2012 on cycle averaging for hawkmoths."""
+    both (Floquet 3.35 +- 11.32i /s vs averaged 2.91 +- 11.83i /s); the lateral
+    block differs qualitatively (Floquet: a divergence, |mu| ~ 1.48; averaged:
+    stable; README "Hawkmoth results" for what is and is not known of the cause)."""
     st = stability.averaged_stability(coeffs, trim_result=averaged)
     cmp = floquet.compare(floq, st)
     assert len(cmp["longitudinal"]) == 4 and len(cmp["lateral"]) == 4
     top = cmp["longitudinal"][0]
     assert not top["stable_averaged"] and not top["stable_floquet"]
-    assert top["floquet_exponent"][0] == pytest.approx(3.40, abs=0.05)
-    assert abs(top["floquet_exponent"][1]) == pytest.approx(11.16, abs=0.05)
+    assert top["floquet_exponent"][0] == pytest.approx(3.345, abs=0.05)
+    assert abs(top["floquet_exponent"][1]) == pytest.approx(11.32, abs=0.05)
     mods = floq.modes()
     assert mods[0]["kind"] == "divergence" and mods[0]["block"] == "lateral"
-    assert mods[0]["modulus"] == pytest.approx(1.431, abs=0.005)
+    assert mods[0]["modulus"] == pytest.approx(1.483, abs=0.005)
     assert any(m["kind"] == "unstable oscillatory" and m["block"] == "longitudinal"
                for m in mods)
     res = stability.StabilityResult(**{**st.__dict__, "floquet": floq.to_dict(st)})
@@ -191,3 +191,59 @@ def test_cli_fly_from_trim_held_model_is_clear_error(tmp_path, capsys):
     held.write_text(build_xml(hawkmoth_morphology(), free=False))
     assert main(["fly", "--from-trim", "--model", str(held), "--no-progress"]) == 2
     assert "no joint named 'root'" in capsys.readouterr().err
+
+
+def _roll_multiplier(coeffs, averaged, steps):
+    """Largest lateral Floquet multiplier of the orbit at timestep T/steps."""
+    from mjflap.sim.model import load_model
+
+    model = load_model()
+    model.opt.timestep = (1 + 1e-9) / (averaged.unknowns["frequency"] * steps)
+    orb = periodic_trim(coeffs, model, averaged=averaged)
+    assert orb.converged and orb.steps_per_wingbeat == steps
+    lat = floquet.floquet(orb).lateral
+    return float(np.real(lat[np.argmax(np.abs(lat))]))
+
+
+def test_roll_divergence_converges_in_the_timestep(coeffs, averaged):
+    """The Floquet roll divergence is a property of the dynamics, not of the
+    step: halving the step from T/384 to T/768 changes the multiplier by less
+    than 1 %, and it stays unstable (README "Hawkmoth results" has the study
+    from T/192 to T/1536, first order in the step)."""
+    mu_384 = _roll_multiplier(coeffs, averaged, 384)
+    mu_768 = _roll_multiplier(coeffs, averaged, 768)
+    assert abs(mu_768 - mu_384) < 0.01 * mu_768
+    assert mu_384 > 1.2 and mu_768 > 1.2
+
+
+def _diverges(coeffs, scale, wingbeats=3.0):
+    """Flight from the hover keyframe with the wing's mass and inertia scaled
+    by ``scale`` (radius of gyration and total mass kept): does it diverge?"""
+    import mujoco
+
+    from mjflap.sim.model import build_xml
+    from mjflap.sim.morphology import hawkmoth_morphology
+    from mjflap.sim.simulation import Simulation, SimulationError
+
+    base = hawkmoth_morphology()
+    m_w = scale * base.wing_mass
+    morph = base.with_(name="scaled_wings", wing_mass=m_w, body_mass=base.total_mass - 2 * m_w)
+    sim = Simulation(mujoco.MjModel.from_xml_string(build_xml(morph)), morph.hover_kinematics,
+                     coeffs)
+    try:
+        sim.run(wingbeats)
+    except SimulationError as exc:
+        assert "BADQACC" in str(exc)  # the lagged coupling's blow-up, nothing else
+        return True
+    return False
+
+
+def test_lagged_added_mass_margin(coeffs):
+    """The one-step-lagged added-mass coupling (mjflap.sim.injection) is stable
+    only while the wing is heavy enough against its added mass: sweeping the
+    wing's mass properties down, the onset lies between 0.3x and 0.5x of the
+    packaged moth (README: margin about 2.6x, onset near 0.38x). The model's
+    own wing sits above the documented margin of 2x."""
+    scales = [1.0, 0.5, 0.3, 0.2]
+    result = {s: _diverges(coeffs, s) for s in scales}
+    assert result == {1.0: False, 0.5: False, 0.3: True, 0.2: True}

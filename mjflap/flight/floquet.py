@@ -9,10 +9,13 @@ difference reported), multipliers mu = eig(M) and exponents
 lambda = ln(mu) / T (principal logarithm; a negative real multiplier gives
 Im lambda = pi / T, a period-doubling "flip", not a slow oscillation).
 Compared (:func:`compare`) with the averaged eigenvalues of
-:func:`mjflap.flight.stability.averaged_stability`: Wu & Sun (2012, J R Soc
-Interface 9:2033) show that cycle averaging fails when the wing/body mass
-ratio and frequency ratio are hawkmoth-like, so differences are expected and
-reported, not forced to agree.
+:func:`mjflap.flight.stability.averaged_stability`; differences are reported,
+not forced to agree. Wu & Sun (2012, J R Soc Interface 9:2033) compare the
+two for hovering model insects, for the LONGITUDINAL dynamics only; the
+lateral block (where the MuJoCo orbit has a roll divergence that the averaged
+model lacks) has no such comparison to cite. Lateral rates of the orbit
+(~100 1/s) approach 2 pi f, where averaging's separation of time scales does
+not hold.
 
 Free flight: :func:`fly` releases the insect from the orbit (plus a body-state
 perturbation) for some wingbeats; :class:`Flight` holds the state at each
@@ -311,7 +314,7 @@ def compare(fl: FloquetResult, averaged) -> dict:
 
     Each averaged eigenvalue is matched to the nearest unused Floquet exponent
     of the same block; the averaged model's predicted multipliers
-    exp(lambda T) are listed too. Nothing is forced to agree (Wu & Sun 2012).
+    exp(lambda T) are listed too. Nothing is forced to agree.
 
     Parameters
     ----------
@@ -349,9 +352,9 @@ def compare(fl: FloquetResult, averaged) -> dict:
                          "stable_averaged": bool(la.real < 0),
                          "stable_floquet": bool(abs(ex[j]) < 1)})
         out[block] = rows
-    out["note"] = ("Wu & Sun 2012 (J R Soc Interface 9:2033): cycle averaging is unreliable "
-                   "for hawkmoth-like wing/body mass and frequency ratios; differences here "
-                   "are reported, not fitted away")
+    out["note"] = ("differences are reported, not fitted away; cycle averaging assumes the "
+                   "body's time scales are long against the wingbeat, and the lateral rates "
+                   "(~100 1/s) approach 2 pi f")
     return out
 
 
