@@ -32,7 +32,7 @@
 
   <worldbody>
     <body name="thorax" childclass="hawkmoth" pos="0 0 0.1">
-      <inertial pos="0 0 0" quat="0.9426414910921784 0 -0.3338068592337709 0" mass="0.0014889356796116506" diaginertia="1.801612172330097e-08 1.597627984223301e-07 1.597627984223301e-07"/>
+      <inertial pos="0 0 0" quat="0.9426414910921784 0 -0.3338068592337709 0" mass="0.0014889356" diaginertia="1.8016120759999997e-08 1.5976278988e-07 1.5976278988e-07"/>
       <joint name="root" class="main" type="free"/>
       <geom name="body_visual" class="visual" size="0.0225 0.0055 0.0055" quat="0.942641 0 -0.333807 0" type="ellipsoid" material="body"/>
       <geom name="body_collision" class="collision" size="0.0225 0.0055 0.0055" quat="0.942641 0 -0.333807 0" type="ellipsoid"/>
@@ -41,7 +41,7 @@
       <body name="stroke_plane_right" pos="0.00277491 -0.0045 0.00610736" quat="0.7010573846499779 -0.09229595564125725 0.09229595564125725 -0.7010573846499779">
         <site name="pivot_right" class="wing"/>
         <body name="wing_right" childclass="wing" quat="0.5 0.5 0.5 0.5">
-          <inertial pos="-0.005177613470994301 0 0.014828512941337236" mass="4.503216019417476e-05" fullinertia="5.3668582289046755e-09 7.032347575049749e-09 1.6655643997454004e-09 0 -1.2177163379418039e-10 0"/>
+          <inertial pos="-0.00517761 0 0.0148285" quat="0.707011 0.0116146 0.0116146 0.707011" mass="4.50322e-05" diaginertia="7.03235e-09 5.37086e-09 1.66156e-09"/>
           <joint name="stroke_right" axis="0 1 0"/>
           <joint name="deviation_right" axis="1 0 0"/>
           <joint name="pitch_right"/>
@@ -51,7 +51,7 @@
       <body name="stroke_plane_left" pos="0.00277491 0.0045 0.00610736" quat="0.7010573846499779 0.09229595564125725 0.09229595564125725 0.7010573846499779">
         <site name="pivot_left" class="wing"/>
         <body name="wing_left" childclass="wing" quat="0.5 -0.5 0.5 -0.5">
-          <inertial pos="-0.005177613470994301 0 0.014828512941337236" mass="4.503216019417476e-05" fullinertia="5.3668582289046755e-09 7.032347575049749e-09 1.6655643997454004e-09 0 -1.2177163379418039e-10 0"/>
+          <inertial pos="-0.00517761 0 0.0148285" quat="0.707011 0.0116146 0.0116146 0.707011" mass="4.50322e-05" diaginertia="7.03235e-09 5.37086e-09 1.66156e-09"/>
           <joint name="stroke_left" axis="0 1 0"/>
           <joint name="deviation_left" axis="-1 0 0"/>
           <joint name="pitch_left" axis="0 0 -1"/>
@@ -62,18 +62,18 @@
   </worldbody>
 
   <actuator>
-    <general name="stroke_right" joint="stroke_right" input="pos" biastype="affine" gainprm="0.716195" biasprm="0 -0.716195"/>
+    <general name="stroke_right" joint="stroke_right" input="pos" biastype="affine" gainprm="0.716196" biasprm="0 -0.716196"/>
     <general name="deviation_right" joint="deviation_right" input="pos" biastype="affine" gainprm="0.602786" biasprm="0 -0.602786"/>
     <general name="pitch_right" joint="pitch_right" input="pos" biastype="affine" gainprm="0.113413" biasprm="0 -0.113413"/>
-    <general name="stroke_left" joint="stroke_left" input="pos" biastype="affine" gainprm="0.716195" biasprm="0 -0.716195"/>
+    <general name="stroke_left" joint="stroke_left" input="pos" biastype="affine" gainprm="0.716196" biasprm="0 -0.716196"/>
     <general name="deviation_left" joint="deviation_left" input="pos" biastype="affine" gainprm="0.602786" biasprm="0 -0.602786"/>
     <general name="pitch_left" joint="pitch_left" input="pos" biastype="affine" gainprm="0.113413" biasprm="0 -0.113413"/>
     <general name="stroke_right_vel" joint="stroke_right" input="vel" biastype="affine" gainprm="0.000227972" biasprm="0 0 -0.000227972"/>
     <general name="deviation_right_vel" joint="deviation_right" input="vel" biastype="affine" gainprm="0.000191873" biasprm="0 0 -0.000191873"/>
-    <general name="pitch_right_vel" joint="pitch_right" input="vel" biastype="affine" gainprm="3.61003e-05" biasprm="0 0 -3.61003e-05"/>
+    <general name="pitch_right_vel" joint="pitch_right" input="vel" biastype="affine" gainprm="3.61004e-05" biasprm="0 0 -3.61004e-05"/>
     <general name="stroke_left_vel" joint="stroke_left" input="vel" biastype="affine" gainprm="0.000227972" biasprm="0 0 -0.000227972"/>
     <general name="deviation_left_vel" joint="deviation_left" input="vel" biastype="affine" gainprm="0.000191873" biasprm="0 0 -0.000191873"/>
-    <general name="pitch_left_vel" joint="pitch_left" input="vel" biastype="affine" gainprm="3.61003e-05" biasprm="0 0 -3.61003e-05"/>
+    <general name="pitch_left_vel" joint="pitch_left" input="vel" biastype="affine" gainprm="3.61004e-05" biasprm="0 0 -3.61004e-05"/>
     <general name="stroke_right_ff" joint="stroke_right"/>
     <general name="deviation_right_ff" joint="deviation_right"/>
     <general name="pitch_right_ff" joint="pitch_right"/>

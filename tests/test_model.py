@@ -114,7 +114,7 @@ def test_mass_is_body_plus_two_wings(model, morph):
     """Total 1579 mg (Nakata et al. 2015 section 4; Willmott & Ellington 1997),
     one wing 47/1648 of it (Berman & Wang 2007 Table 2: 47 mg of 1648 mg)."""
     wing = model.body("wing_right").mass[0]
-    assert wing == pytest.approx(1.579e-3 * 47.0 / 1648.0, rel=1e-12)
+    assert wing == pytest.approx(1.579e-3 * 47.0 / 1648.0, rel=1e-6)  # 6 digits (XML)
     assert wing == pytest.approx(45.03e-6, abs=0.01e-6)
     assert model.body("wing_left").mass[0] == pytest.approx(wing, rel=1e-12)
     assert model.body("thorax").mass[0] == pytest.approx(1.579e-3 - 2 * wing, rel=1e-12)

@@ -239,11 +239,15 @@ def _diverges(coeffs, scale, wingbeats=3.0):
 
 
 def test_lagged_added_mass_margin(coeffs):
-    """The one-step-lagged added-mass coupling (mjflap.sim.injection) is stable
-    only while the wing is heavy enough against its added mass: sweeping the
-    wing's mass properties down, the onset lies between 0.3x and 0.5x of the
-    packaged moth (README: margin about 2.6x, onset near 0.38x). The model's
-    own wing sits above the documented margin of 2x."""
+    """The one-step-lagged added-mass coupling (mjflap.sim.injection) is an
+    explicit scheme: it is stable only while the wing is heavy against its
+    added mass. Sweeping the wing's mass properties down (mass and inertia
+    together), the onset lies between 0.3x and 0.5x of the packaged moth's,
+    so its documented margin of more than 2x holds (README: onset measured at
+    0.376x-0.379x, margin 2.6x). For scale: the wing's normal added mass
+    (pi rho / 4) int c^2 dr is 0.37 of its mass, its added flapping inertia
+    0.56 and its added pitch inertia 0.23 of the wing's own (no multi-DOF
+    criterion is derived here; the bracket is measured)."""
     scales = [1.0, 0.5, 0.3, 0.2]
-    result = {s: _diverges(coeffs, s) for s in scales}
-    assert result == {1.0: False, 0.5: False, 0.3: True, 0.2: True}
+    result = [_diverges(coeffs, s) for s in scales]
+    assert result == [False, False, True, True]

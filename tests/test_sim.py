@@ -241,8 +241,12 @@ def _com_velocity(m, qpos, qvel):
     return d.subtree_linvel[m.body(M.THORAX).id].copy()
 
 
-def test_free_body_acceleration_matches_mean_force_minus_weight():
+def _free_body_accelerations(timestep: float | None = None):
+    """(com, thorax, expected) accelerations over wingbeats 2-3 of a free flight."""
     sim = load_simulation()
+    if timestep is not None:
+        sim.model.opt.timestep = timestep
+        sim = Simulation(sim.model, sim.kinematics, sim.coeffs)
     m = sim.model
     period = sim.kinematics.period
     traj = sim.run(3)
@@ -251,18 +255,29 @@ def test_free_body_acceleration_matches_mean_force_minus_weight():
     # wingbeats 2-3 (the first wingbeat carries the start transient of the servos)
     i0, i1 = wingbeat_steps(sim, 1), wingbeat_steps(sim, 3)
     mass = float(sum(m.body_mass))
-    gravity = m.opt.gravity
-    expected = traj.total_force[i0:i1].mean(0) / mass + gravity
+    expected = traj.total_force[i0:i1].mean(0) / mass + m.opt.gravity
     dt = (i1 - i0) * m.opt.timestep
     assert abs(dt - 2 * period) < m.opt.timestep
-    # centre of mass: wing inertia is internal, so only time discretisation of the
-    # momentum (M(q) changes within a step) separates them: measured 0.18 %
     com = (_com_velocity(m, qpos[i1], qvel[i1]) - _com_velocity(m, qpos[i0], qvel[i0])) / dt
-    assert np.linalg.norm(com - expected) <= 5e-3 * np.linalg.norm(expected), (com, expected)
-    # thorax: wing inertial reactions average out over whole wingbeats only
-    # roughly, since the body pitches while it accelerates (measured 7.4 %)
     thorax = (qvel[i1, 0:3] - qvel[i0, 0:3]) / dt
-    assert np.linalg.norm(thorax - expected) <= 1e-1 * np.linalg.norm(expected), (thorax,
+    return com, thorax, expected
+
+
+def test_free_body_acceleration_matches_mean_force_minus_weight():
+    com, thorax, expected = _free_body_accelerations()
+    # centre of mass: wing inertia is internal, so only time discretisation of the
+    # momentum (M(q) changes within a step) separates them: first order in the
+    # step (measured 0.56 % at 1e-4 s, 0.29 % at 5e-5 s, 0.15 % at 2.5e-5 s for
+    # the 1579 mg moth; 0.18 % at 1e-4 s for the former uniform-plate wings)
+    err = np.linalg.norm(com - expected) / np.linalg.norm(expected)
+    com2, _, expected2 = _free_body_accelerations(0.5e-4)
+    err2 = np.linalg.norm(com2 - expected2) / np.linalg.norm(expected2)
+    assert err2 <= 5e-3, (com2, expected2)
+    assert 1.6 < err / err2 < 2.4, (err, err2)  # first order: the step's error
+    # thorax: wing inertial reactions average out over whole wingbeats only
+    # roughly, since the body pitches while it accelerates (measured 16.6 % for
+    # the 1579 mg moth; 7.4 % for the former, heavier uniform-plate wings)
+    assert np.linalg.norm(thorax - expected) <= 2e-1 * np.linalg.norm(expected), (thorax,
                                                                                    expected)
 
 
@@ -566,8 +581,13 @@ def _lag_qacc(qvel: np.ndarray, lag: np.ndarray, dt: float) -> np.ndarray:
             if r == lag[i]:
                 break
             qacc[i] = np.nextafter(qacc[i], np.inf if r > lag[i] else -np.inf)
-    assert np.array_equal(qvel - dt * qacc, lag)
     return qacc
+
+
+def _lag_solvable(qvel: np.ndarray, lag: np.ndarray, dt: float) -> bool:
+    """Whether some float qacc gives qvel - dt qacc == lag exactly (it need not:
+    fl(dt x) skips floats where x crosses a binade)."""
+    return bool(np.array_equal(qvel - dt * _lag_qacc(qvel, lag, dt), lag))
 
 
 @pytest.mark.parametrize("chunked", [True, False])
@@ -580,6 +600,7 @@ def test_state_set_then_stepped_equals_the_state_reached_by_stepping(chunked):
     d = a.data
     lag = a.recorded(k - 1, k)[0, a.layout["qvel"]]  # qvel at the start of step k - 1
     qacc = _lag_qacc(d.qvel.copy(), lag, a.model.opt.timestep)
+    assert np.array_equal(d.qvel - a.model.opt.timestep * qacc, lag)
     b = load_simulation(**kw)
     b.chunked = chunked
     b.set_state(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=float(d.time),
@@ -621,14 +642,20 @@ def test_set_state_equals_the_priming_callers_wrote_by_hand(with_qacc):
     src.run(0.25)
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(src.model, src.data, state, spec)
-    lag = src.recorded(src.step_count - 1, src.step_count)[0, src.layout["qvel"]]
+    for _ in range(50):  # the first step from 0.25 wingbeats whose lag a qacc reproduces
+        mujoco.mj_getState(src.model, src.data, state, spec)
+        lag = src.recorded(src.step_count - 1, src.step_count)[0, src.layout["qvel"]]
+        if _lag_solvable(src.data.qvel, lag, m.opt.timestep):
+            break
+        src.advance(1)
+    assert _lag_solvable(src.data.qvel, lag, m.opt.timestep)
     replays = []
     for use_set_state in (False, True):
         r = load_simulation()
         mujoco.mj_setState(r.model, r.data, state, spec)
         mujoco.mj_forward(r.model, r.data)
         q = _lag_qacc(r.data.qvel.copy(), lag, m.opt.timestep)
+        assert np.array_equal(r.data.qvel - m.opt.timestep * q, lag)
         if use_set_state:
             r.set_state(qacc=q)
         else:

@@ -24,8 +24,12 @@ from the MuJoCo state:
   really applied in the previous step -- NOT ``data.qacc``, which is the
   explicit acceleration that implicitfast does not integrate with (its servo
   damping is implicit; the two differ by ~2x here). One-step lag (2.6 % RMS
-  against central differences, tests), explicit treatment of the added mass
-  (stable: the wing's added mass is below its own mass). Gravity is not
+  against central differences, tests), explicit treatment of the added mass:
+  stable only while the wing is heavy against its added mass. For the
+  packaged hawkmoth, scaling the wing's mass properties down, the flight
+  diverges (mjWARN_BADQACC) at 0.376x and holds at 0.379x: a margin of 2.6x
+  (``scripts/moth_studies.py``, ``tests/test_periodic.py``; the wing's normal
+  added mass (pi rho / 4) int c^2 dr is 0.37 of its mass). Gravity is not
   included (MuJoCo's ``cacc`` carries a -g offset; the air sees the true
   acceleration). The feathering rate and acceleration are ``qvel`` and
   ``qacc_eff`` of the pitch hinge. After editing the state by hand call

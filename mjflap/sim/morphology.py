@@ -232,10 +232,14 @@ MANDUCA_WING_INERTIA = 0.184e-7
 #: (Berman & Wang 2007, Table 2).
 HAWKMOTH_WING_MASS_FRACTION = MANDUCA_WING_MASS / MANDUCA_INSECT_MASS
 #: One wing of the paper's 1579 mg moth: the Table 2 mass fraction of the
-#: total mass, 45.03 mg [kg].
-HAWKMOTH_WING_MASS = HAWKMOTH_WING_MASS_FRACTION * PAPER_MOTH_MASS
+#: total mass, 45.0322 mg [kg], rounded to the 6 significant digits that
+#: MuJoCo's XML writer keeps for the wing's ``<inertial>`` (a 4e-7 relative
+#: change), so that the model file carries exactly this mass and the total is
+#: 1579 mg to rounding error.
+HAWKMOTH_WING_MASS = float(f"{HAWKMOTH_WING_MASS_FRACTION * PAPER_MOTH_MASS:.6g}")
 #: Body without wings: the paper's 1579 mg total (Nakata et al. 2015, section
-#: 4, citing Willmott & Ellington 1997) less two wings, 1488.9 mg [kg].
+#: 4, citing Willmott & Ellington 1997) less two wings, 1488.9356 mg [kg]
+#: (written at full precision by :func:`mjflap.sim.model.build_xml`).
 HAWKMOTH_BODY_MASS = PAPER_MOTH_MASS - 2.0 * HAWKMOTH_WING_MASS
 #: Radius of gyration of the wing about the root, over the wing length:
 #: sqrt(I / m) / R = sqrt(1.84e-8 / 47e-6) / 51.9 mm = 0.381 (Berman & Wang
