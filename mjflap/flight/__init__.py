@@ -15,7 +15,7 @@ The layer above the MuJoCo simulation (:mod:`mjflap.sim`), in data-path order
   simulation: Newton shooting on the one-wingbeat map (:func:`periodic_trim`).
 * :mod:`mjflap.flight.floquet` -- Floquet analysis of that orbit (monodromy
   matrix, multipliers, exponents; :func:`floquet`), compared with the averaged
-  model (Wu & Sun 2012), and free flight from the orbit (:func:`fly`).
+  model, and free flight from the orbit (:func:`fly`).
 * :mod:`mjflap.flight.stability` -- cycle-averaged stability derivatives and
   the longitudinal/lateral state matrices and modes (:func:`averaged_stability`;
   :func:`with_floquet` adds the Floquet analysis).
