@@ -170,7 +170,7 @@ def test_cli_fly_from_trim(tmp_path, capsys):
     sim, pred = fr["deviation_norm_scaled_per_wingbeat"], fr["floquet_predicted_norm_per_wingbeat"]
     assert len(sim) == len(pred) == 5
     np.testing.assert_allclose(sim, pred, rtol=0.05)
-    assert main(["fly", "--perturb", "u=0.1"]) == 2
+    assert main(["fly", "--untrimmed", "--perturb", "u=0.1"]) == 2  # perturbs the orbit only
 
 
 def test_cli_stability_floquet(capsys):

@@ -1,4 +1,12 @@
-"""The ``mjflap`` command line: validate, forces (and the simulation commands)."""
+"""The ``mjflap`` command line: validate, forces, trim, stability, optimize, replay, fly.
+
+Modules: this one (the commands, the parser and :func:`main`),
+:mod:`mjflap.cli.checks` (argument checks before any computing, atomic
+outputs, the one-line error path: ``mjflap <command>: <problem>``, exit 2 for
+bad input, 1 for a runtime failure, never a traceback) and
+:mod:`mjflap.cli.fly` (``mjflap fly``, released from the cached periodic hover
+orbit by default).
+"""
 
 from __future__ import annotations
 
@@ -9,8 +17,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mjflap.cli.checks import (
+    AERO_HELP,
+    HOVER_FIELDS,
+    KINEMATICS_PRESETS,
+    Outputs,
+    Parser,
+    run_command,
+)
 from mjflap.constants import AIR_DENSITY
-from mjflap.errors import MjflapError
+from mjflap.errors import InputError, MjflapError
 
 
 def _cases(specs: Sequence[str], skip_cycles: int):
@@ -60,11 +76,20 @@ def _print_validation(out: dict) -> None:
               f"power_pcc {s['power_pcc']:.4f}")
 
 
-def _hawkmoth_coefficients(spec: str):
+def _hawkmoth_coefficients(spec: str, option: str = "--aero", planform=None,
+                           density: float = AIR_DENSITY):
+    """A coefficient set by name or file on the hawkmoth planform; InputError naming
+    ``option`` for a file that is not a coefficient set."""
     from mjflap.core import coefficients
     from mjflap.core.wing import hawkmoth_planform
 
-    return coefficients.load(spec, planform=hawkmoth_planform(), density=AIR_DENSITY)
+    try:
+        return coefficients.load(spec, planform=planform or hawkmoth_planform(), density=density)
+    except MjflapError:
+        raise
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, IndexError) as e:
+        raise InputError(f"{option} {spec}: not a coefficient set ({type(e).__name__}: "
+                         f"{e})") from None
 
 
 def cmd_forces(args: argparse.Namespace) -> int:
@@ -72,7 +97,7 @@ def cmd_forces(args: argparse.Namespace) -> int:
     from mjflap.core.kinematics import preset
 
     kin = preset(args.kinematics)
-    cs = _hawkmoth_coefficients(args.coeffs)
+    cs = _hawkmoth_coefficients(args.coeffs, "--coeffs")
     t, res = aero.tethered(cs, kin, samples=args.samples)
     out = {
         "kinematics": kin.name,
@@ -88,16 +113,17 @@ def cmd_forces(args: argparse.Namespace) -> int:
         "mean_power_terms_W": dict(zip(aero.GROUP_NAMES, res.power_terms.mean(0).tolist(),
                                        strict=True)),
     }
+    outputs = Outputs("forces")
     if args.plot:
-        plot_forces(t, res, args.plot, f"{kin.name}, {cs.name}")
-        out["plot"] = args.plot
+        outputs.write("--plot", args.plot, lambda p: plot_forces(t, res, p, f"{kin.name}, "
+                                                                f"{cs.name}"), out, "plot")
     if args.json:
         print(json.dumps(out, indent=1))
     else:
         print(f"{kin.name} with {cs.name}: mean vertical force "
               f"{out['mean_vertical_force_N'] * 1e3:.3f} mN, mean aerodynamic power "
               f"{out['mean_power_W'] * 1e3:.3f} mW")
-    return 0
+    return outputs.finish()
 
 
 def plot_forces(t: np.ndarray, res, path: str, title: str) -> None:
@@ -136,14 +162,13 @@ def _trim_values(pairs: Sequence[str] | None) -> dict[str, float]:
     return parse_assignments(pairs or (), "--set expects NAME=VALUE (SI units)")
 
 
-def _trim_model(args: argparse.Namespace):
+def trim_model(args: argparse.Namespace):
     """(MuJoCo model or None, BodyGeometry, coefficients) of ``--model``/``--aero``:
     the packaged hawkmoth's morphology without ``--model`` (or when it names the
     packaged file), else masses, inertias, pivots and stroke plane read off the
     model file (:func:`mjflap.sim.model.geometry_from_model`)."""
     from pathlib import Path
 
-    from mjflap.core import coefficients
     from mjflap.core.wing import hawkmoth_planform
     from mjflap.sim.model import DEFAULT_MODEL_PATH, air_properties, geometry_from_model, load_model
     from mjflap.sim.morphology import body_geometry, hawkmoth_morphology
@@ -156,7 +181,7 @@ def _trim_model(args: argparse.Namespace):
     else:
         geometry = geometry_from_model(model, hawkmoth_planform(), source=str(args.model))
     density, _ = air_properties(model)
-    cs = coefficients.load(args.aero, planform=hawkmoth_planform(), density=density)
+    cs = _hawkmoth_coefficients(args.aero, "--aero", hawkmoth_planform(), density)
     return model, geometry, cs
 
 
@@ -164,7 +189,7 @@ def _run_trim(args: argparse.Namespace, geometry=None, cs=None):
     from mjflap.flight import trim
 
     if geometry is None:
-        _, geometry, cs = _trim_model(args)
+        _, geometry, cs = trim_model(args)
     unknowns = [u.strip() for u in args.unknowns.split(",") if u.strip()]
     return trim.trim(cs, unknowns=unknowns, balance=args.balance, geometry=geometry,
                      values=_trim_values(args.set), mass_scale=args.mass_scale,
@@ -191,7 +216,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
     from mjflap.errors import InputError
     from mjflap.flight import stability
 
-    model, geometry, cs = _trim_model(args)
+    model, geometry, cs = trim_model(args)
     if args.no_floquet and args.log:
         raise InputError("stability --no-floquet simulates nothing to --log; drop "
                          "--no-floquet (the verification flight of the periodic orbit is logged)")
@@ -265,18 +290,22 @@ def _add_trim_parsers(sub) -> None:
         q.add_argument("--model", metavar="FILE", help="MJCF insect model: masses, inertias, "
                        "pivots and stroke plane are read from it (default: the packaged "
                        "hawkmoth's morphology)")
-        q.add_argument("--aero", default="bem", help="bem, a built-in coefficient set "
-                       "(e.g. ciqsm-musca) or a file")
+        q.add_argument("--aero", default="bem", metavar="SET|FILE", help=AERO_HELP)
         q.add_argument("--unknowns", default="frequency,body_pitch,mean_stroke",
-                       help="comma-separated trim unknowns: HoverParameters fields, "
-                       "<field>_diff (left minus right), body_pitch, body_roll")
-        q.add_argument("--balance", choices=("longitudinal", "full"), default="longitudinal")
+                       help="comma-separated trim unknowns: the wing kinematics' " + ", ".join(
+                           HOVER_FIELDS) + "; <field>_diff (left minus right); body_pitch, "
+                       "body_roll (default frequency,body_pitch,mean_stroke)")
+        q.add_argument("--balance", choices=("longitudinal", "full"), default="longitudinal",
+                       help="longitudinal: vertical and forward force and pitch moment; full: "
+                       "all six components (default longitudinal)")
         q.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="fixed value of a trim variable (SI: rad, Hz), repeatable")
         q.add_argument("--mass-scale", type=float, default=1.0,
-                       help="multiply the insect's weight (infeasibility checks)")
-        q.add_argument("--samples", type=int, default=1000, help="samples per wingbeat")
-        q.add_argument("--json", action="store_true")
+                       help="multiply the insect's weight, > 0 (infeasibility checks; "
+                       "default 1)")
+        q.add_argument("--samples", type=int, default=1000, metavar="N",
+                       help="samples per wingbeat, >= 2 (default 1000)")
+        q.add_argument("--json", action="store_true", help="print the result as JSON")
 
     t = sub.add_parser("trim", help="wingbeat-averaged hover trim (exit 1 if not converged)")
     common(t)
@@ -285,21 +314,27 @@ def _add_trim_parsers(sub) -> None:
     common(s)
     s.add_argument("--no-floquet", action="store_true", help="skip the periodic trim and "
                    "Floquet analysis in MuJoCo (averaged model only)")
-    s.add_argument("--wingbeats", type=int, default=5, help="verification flight from the "
-                   "periodic orbit (logged with --log), wingbeats (default 5)")
+    s.add_argument("--wingbeats", type=int, default=5, metavar="N", help="verification "
+                   "flight from the periodic orbit (logged with --log), wingbeats >= 1 "
+                   "(default 5)")
     add_log_arguments(s)  # --log FILE [--log-every N] (flight log block)
     s.set_defaults(func=cmd_stability)
     o = sub.add_parser("optimize", help="power-optimal eq 4.1 kinematics (paper section 4)")
-    o.add_argument("--aero", default="bem", help="bem, a built-in coefficient set or a file")
-    o.add_argument("--seed", type=int, default=0)
-    o.add_argument("--maxiter", type=int, default=150, help="DE generations")
-    o.add_argument("--popsize", type=int, default=15, help="DE population per parameter")
-    o.add_argument("--samples", type=int, default=200, help="samples per wingbeat in search")
-    o.add_argument("--verify-samples", type=int, default=1000)
+    o.add_argument("--aero", default="bem", metavar="SET|FILE", help=AERO_HELP)
+    o.add_argument("--seed", type=int, default=0, help="random seed of the differential "
+                   "evolution, >= 0 (default 0)")
+    o.add_argument("--maxiter", type=int, default=150, metavar="N",
+                   help="DE generations, >= 1 (default 150)")
+    o.add_argument("--popsize", type=int, default=15, metavar="N",
+                   help="DE population per parameter, >= 1 (default 15)")
+    o.add_argument("--samples", type=int, default=200, metavar="N",
+                   help="samples per wingbeat in the search, >= 2 (default 200)")
+    o.add_argument("--verify-samples", type=int, default=1000, metavar="N",
+                   help="samples per wingbeat to verify the optimum, >= 2 (default 1000)")
     o.add_argument("--quiet", action="store_true", help="no progress on stderr")
     o.add_argument("--allow-alternating-leading-edge", action="store_true",
                    help="drop constraint 4 (same leading edge in both half-strokes)")
-    o.add_argument("--json", action="store_true")
+    o.add_argument("--json", action="store_true", help="print the result as JSON")
     o.set_defaults(func=cmd_optimize)
 # --- end trim ---
 
@@ -412,146 +447,22 @@ def _add_replay_parser(sub) -> None:
 # --- end flight log ---
 
 
-# --- fly (sim) ---
-def cmd_fly(args: argparse.Namespace) -> int:
-    """Free (or held) flight in MuJoCo with injected quasi-steady loads."""
-    import time
-
-    from mjflap.sim.simulation import load_simulation
-
-    orbit = None
-    if args.from_trim:  # release from the periodic hover orbit (mjflap.flight.orbit)
-        orbit, sim, delta = _trimmed_simulation(args)
-    elif args.perturb or args.perturb_plot:
-        from mjflap.errors import InputError
-
-        raise InputError("--perturb and --perturb-plot need --from-trim")
-    else:
-        sim = load_simulation(args.model, args.kinematics, args.aero, wind=tuple(args.wind),
-                              fixed_body=args.fixed_body)
-    show = args.progress or (sys.stderr.isatty() and not args.no_progress)
-
-    def bar(fraction: float) -> None:
-        n = int(round(30 * fraction))
-        sys.stderr.write(f"\rmjflap fly [{'#' * n}{'.' * (30 - n)}] {100 * fraction:5.1f} %")
-        if fraction >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-    t0 = time.perf_counter()
-    with flight_log(args, sim):  # --log (flight log block)
-        traj = sim.run(args.wingbeats, progress=bar if show else None)
-    wall = time.perf_counter() - t0
-    if args.save:
-        traj.save(args.save)
-    pos, vel = sim.body_state()
-    out = {
-        "wingbeats": args.wingbeats,
-        "steps": len(traj),
-        "sim_time_s": float(sim.data.time),
-        "wall_time_s": wall,
-        "kinematics": sim.kinematics.name,
-        "coefficients": sim.coeffs.name,
-        "fixed_body": sim.fixed_body,
-        "wind_m_s": list(args.wind),
-        "tracking_rms_deg": float(np.degrees(np.sqrt(np.mean(traj.tracking_error ** 2)))),
-        "mean_aero_force_N": traj.total_force.mean(0).tolist(),
-        "mean_aero_power_W": float(traj.power.sum(1).mean()),
-        "final_body_position_m": pos.tolist(),
-        "final_body_velocity_m_s": vel.tolist(),
-    }
-    if args.save:
-        out["trajectory"] = args.save
-    if orbit is not None:
-        _report_from_trim(args, out, orbit, sim, traj, delta)
-    if args.json:
-        print(json.dumps(out, indent=1))
-    else:
-        f = out["mean_aero_force_N"]
-        print(f"{out['wingbeats']:g} wingbeats ({out['sim_time_s']:.4f} s simulated in "
-              f"{wall:.2f} s): mean aerodynamic force ({f[0] * 1e3:.3f}, {f[1] * 1e3:.3f}, "
-              f"{f[2] * 1e3:.3f}) mN, tracking RMS {out['tracking_rms_deg']:.3f} deg, body at "
-              f"{np.round(pos, 4).tolist()} m")
-        if orbit is not None:
-            fr = out["from_trim"]
-            dev = fr["deviation_norm_scaled_per_wingbeat"]
-            print(f"  from the periodic trim (f = {orbit.frequency:.6g} Hz): scaled deviation "
-                  f"{dev[0]:.3g} -> {dev[-1]:.3g} over {len(dev) - 1} wingbeats, max drift "
-                  f"{fr['max_position_drift_m']:.3g} m" + (f"; plot {args.perturb_plot}"
-                                                           if args.perturb_plot else ""))
-    return 0
-
-
-def _trimmed_simulation(args: argparse.Namespace):
-    """(orbit, simulation on the orbit plus --perturb, perturbation vector)."""
-    from mjflap.errors import InputError
-    from mjflap.flight.body_state import free_root, parse_perturbation, perturbation_vector
-    from mjflap.flight.orbit import periodic_trim
-    from mjflap.flight.trim import trim
-    from mjflap.sim.model import load_model
-
-    if args.fixed_body:
-        raise InputError("--from-trim flies the free body; drop --fixed-body")
-    if any(args.wind):
-        raise InputError("--from-trim: the periodic trim is for still air; drop --wind")
-    delta = parse_perturbation(args.perturb or "")
-    model, geometry, cs = _trim_model(args)  # the averaged trim of the model's morphology
-    model = load_model() if model is None else model
-    free_root(model, "--from-trim")  # a model without the free joint: say so first
-    averaged = trim(cs, geometry=geometry)
-    orbit = periodic_trim(cs, model, averaged=averaged)
-    if not orbit.converged:
-        raise InputError(f"--from-trim: periodic trim did not converge ({orbit.reason})")
-    return orbit, orbit.simulation(delta), perturbation_vector(delta)
-
-
-def _report_from_trim(args, out: dict, orbit, sim, traj, delta) -> None:
-    from mjflap.flight import floquet
-
-    flight = floquet.flight_from_trajectory(orbit, sim, traj, delta)
-    out["from_trim"] = {"periodic_trim": orbit.to_dict(), **flight.to_dict()}
-    if args.perturb_plot:
-        fl = floquet.floquet(orbit)
-        pred = fl.predict(flight.deviation[0], len(flight.states) - 1)
-        out["from_trim"]["floquet_predicted_norm_per_wingbeat"] = np.linalg.norm(
-            pred * flight.scale, axis=1).tolist()
-        out["from_trim"]["floquet_multipliers"] = [[float(m.real), float(m.imag)]
-                                                   for m in fl.multipliers]
-        floquet.plot_perturbation(flight, fl, args.perturb_plot,
-                                   f"perturbation {args.perturb or '(none)'} from the "
-                                   "periodic hover orbit")
-        out["perturb_plot"] = args.perturb_plot
-
-
-def add_fly_parser(sub) -> None:
-    y = sub.add_parser("fly", help="simulate flight in MuJoCo with quasi-steady wing loads")
-    y.add_argument("--model", help="MJCF model file (default: the packaged hawkmoth)")
-    y.add_argument("--kinematics", default="hawkmoth-hover", help="kinematics preset")
-    y.add_argument("--aero", default="bem", help="bem, a built-in CIQSM set name or a "
-                   "coefficient JSON file")
-    y.add_argument("--wingbeats", type=float, default=10.0)
-    y.add_argument("--wind", type=float, nargs=3, default=[0.0, 0.0, 0.0],
-                   metavar=("U", "V", "W"), help="uniform wind, world frame [m/s]")
-    y.add_argument("--fixed-body", action="store_true", help="hold the body still")
-    y.add_argument("--save", metavar="PATH.npz", help="write the trajectory")
-    y.add_argument("--progress", action="store_true", help="progress bar even when stderr "
-                   "is not a terminal")
-    y.add_argument("--no-progress", action="store_true", help="no progress bar")
-    y.add_argument("--from-trim", action="store_true", help="start from the periodic hover "
-                   "orbit found in MuJoCo (trimmed kinematics; --kinematics is ignored)")
-    y.add_argument("--perturb", metavar="STATE=VALUE,...", help="body-state perturbation at "
-                   "release, e.g. u=0.01,q=0.5 (u w v m/s; q p r rad/s; theta phi rad)")
-    y.add_argument("--perturb-plot", metavar="OUT.png", help="deviation from the orbit per "
-                   "wingbeat against the Floquet prediction (with --from-trim)")
-    y.add_argument("--json", action="store_true")
-    add_log_arguments(y)  # --log FILE [--log-every N] (flight log block)
-    y.set_defaults(func=cmd_fly)
-# --- end fly ---
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mjflap", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
+    """The ``mjflap`` argument parser (one-line errors, every option with help).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        With one subparser per command.
+    """
+    from mjflap._version import __version__
+
+    p = Parser(prog="mjflap", description=__doc__.split("\n\n")[0])
+    p.add_argument("--version", action="version", version=f"mjflap {__version__}",
+                   help="print the version and exit")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     v = sub.add_parser("validate", help="fit CIQSM on high-fidelity cases and judge it "
                        "against them and the BEM (eq 2.15)")
@@ -570,28 +481,36 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=cmd_validate)
 
     f = sub.add_parser("forces", help="tethered hawkmoth loads over one wingbeat")
-    f.add_argument("--kinematics", default="hawkmoth-hover")
-    f.add_argument("--coeffs", default="bem", help="bem, a built-in set name or a file")
-    f.add_argument("--samples", type=int, default=1000)
-    f.add_argument("--plot", help="PNG of force and power with the five terms (fig 7)")
-    f.add_argument("--json", action="store_true")
+    f.add_argument("--kinematics", default="hawkmoth-hover", choices=KINEMATICS_PRESETS,
+                   help="kinematics preset (default hawkmoth-hover)")
+    f.add_argument("--coeffs", default="bem", metavar="SET|FILE", help=AERO_HELP)
+    f.add_argument("--samples", type=int, default=1000, metavar="N",
+                   help="samples per wingbeat, >= 2 (default 1000)")
+    f.add_argument("--plot", metavar="OUT.png", help="PNG of force and power with the five "
+                   "terms (fig 7)")
+    f.add_argument("--json", action="store_true", help="print the result as JSON")
     f.set_defaults(func=cmd_forces)
     _add_trim_parsers(sub)  # trim/stability/optimize
     _add_replay_parser(sub)  # flight log
+    from mjflap.cli.fly import add_fly_parser
+
     add_fly_parser(sub)  # simulation (mjflap.sim)
     return p
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except MjflapError as e:
-        print(f"mjflap {args.command}: error: {e}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
-        sys.stderr.close()
-        return 0
+    """Run the ``mjflap`` command line (errors: :func:`mjflap.cli.checks.run_command`).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status: 0 success, 1 a runtime failure (e.g. a write, a diverged or
+        unconverged simulation), 2 bad input.
+    """
+    return run_command(build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,303 @@
+"""Argument checks, atomic outputs and the one-line error path of the ``mjflap`` command.
+
+Every bad value or path ends in ONE line on stderr, ``mjflap <command>:
+<problem>``, and exit 2 (bad input: checked by :func:`check_arguments` before
+anything is computed) or 1 (a runtime failure, e.g. a full disk); results
+already computed are printed before a failed write is reported
+(:class:`Outputs`). No traceback (``MJFLAP_DEBUG=1`` re-raises for debugging).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from mjflap.errors import InputError, MjflapError, SimulationError
+
+__all__ = ["AERO_HELP", "COEFFICIENT_SETS", "HOVER_FIELDS", "INPUT_FILES", "KINEMATICS_PRESETS",
+           "NUMERIC_RANGES", "OUTPUT_DIRS", "OUTPUT_FILES", "OutputError", "Outputs", "Parser",
+           "check_arguments", "run_command"]
+
+#: Kinematics presets (the keys of :data:`mjflap.core.kinematics.PRESETS`; a
+#: test keeps them equal) and built-in coefficient sets
+#: (:func:`mjflap.core.coefficients.builtin_names` plus ``bem``), listed here so
+#: that ``--help`` does not import the numerical layers.
+KINEMATICS_PRESETS = ("hawkmoth-hover", "table2")
+#: Fields of the wing kinematics a trim can solve for
+#: (:class:`mjflap.core.kinematics.HoverParameters`; a test keeps them equal).
+HOVER_FIELDS = ("frequency", "stroke_amplitude", "mean_stroke", "midstroke_aoa",
+                "rotation_sharpness", "rotation_phase", "elevation_amplitude",
+                "stroke_plane_angle")
+COEFFICIENT_SETS = ("bem", "ciqsm-bumblebee", "ciqsm-musca", "ciqsm-wabbit")
+AERO_HELP = ("coefficients: " + ", ".join(COEFFICIENT_SETS) + " (built in) or a coefficient "
+              "JSON file (default bem)")
+_PLOT_HINT = "pip install matplotlib (or: pip install 'mjflap[plot]')"
+
+
+class OutputError(MjflapError):
+    """A result that could not be written (reported after the result is printed)."""
+
+
+class Outputs:
+    """Writes a command's output files atomically and keeps their failures.
+
+    A file is written to a temporary name beside it and renamed over the target,
+    so a failed write (full disk, vanished folder) never leaves a half file nor
+    destroys the one that was there; the failure is kept and :meth:`finish`
+    reports it AFTER the result has been printed (nothing computed is lost).
+
+    Parameters
+    ----------
+    command : str
+        The subcommand (for the message).
+    """
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+        self.failures: list[str] = []
+
+    def write(self, option: str, path: str, writer: Callable[[str], None], out: dict,
+              key: str, fallback: bool = False) -> None:
+        """Write ``path`` with ``writer(temporary_path)``; on success ``out[key] = path``.
+
+        Parameters
+        ----------
+        option : str
+            The option naming the file, e.g. ``"--save"``.
+        path : str
+            The target file.
+        writer : callable
+            Writes the file at the path it is given (same suffix as ``path``).
+        out : dict
+            The command's result; gets ``key`` (the path written, or where the
+            file was kept) and ``key + "_error"`` on failure.
+        key : str
+            Result key of the written path.
+        fallback : bool, default False
+            On failure, keep the file in the temporary folder instead and say where.
+        """
+        target = Path(path)
+        try:
+            _atomic(target.parent, target, writer)
+            out[key] = str(path)
+            return
+        except OSError as e:
+            problem = f"{option} {path}: not written ({e.strerror or e})"
+        if fallback:
+            try:
+                kept = Path(tempfile.gettempdir()) / f"mjflap-{os.getpid()}-{target.name}"
+                _atomic(kept.parent, kept, writer)
+                out[key] = str(kept)
+                problem += f"; kept as {kept}"
+            except OSError as e:
+                problem += f"; not kept either ({e.strerror or e})"
+        out[f"{key}_error"] = problem
+        self.failures.append(problem)
+
+    def finish(self) -> int:
+        """Exit status 0, or raise :class:`OutputError` naming every failed write.
+
+        Returns
+        -------
+        int
+            0 when every file was written.
+
+        Raises
+        ------
+        OutputError
+            Some file was not written (the result has been printed).
+        """
+        if self.failures:
+            raise OutputError("; ".join(self.failures) + " (the result above is complete)")
+        return 0
+
+
+def _atomic(folder: Path, target: Path, writer: Callable[[str], None]) -> None:
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=target.suffix)
+    os.close(fd)
+    try:
+        writer(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+#: Numeric options (by argparse dest, all subcommands): (lowest value, inclusive).
+#: Floats must also be finite. Checked before anything is computed.
+NUMERIC_RANGES: dict[str, tuple[float, bool]] = {
+    "samples": (2, True), "verify_samples": (2, True), "trials": (1, True),
+    "seed": (0, True), "skip_cycles": (0, True), "maxiter": (1, True), "popsize": (1, True),
+    "wingbeats": (0, False), "mass_scale": (0, False), "log_every": (1, True),
+    "log_scene_rate": (0, True), "frame_dt": (0, False), "fps": (1, True),
+    "width": (1, True), "height": (1, True), "wind": (-math.inf, False),
+}
+#: Options naming a file to write (by dest) and a folder to write into.
+OUTPUT_FILES = ("save", "plot", "perturb_plot", "export", "video", "log")
+OUTPUT_DIRS = ("frames",)
+#: Options naming a file to read.
+INPUT_FILES = ("model", "file")
+_PLOTS = ("plot", "perturb_plot")
+
+
+def _option(dest: str) -> str:
+    return "FILE" if dest == "file" else "--" + dest.replace("_", "-")
+
+
+def _check_number(dest: str, value) -> None:
+    lo, inclusive = NUMERIC_RANGES[dest]
+    for v in (value if isinstance(value, list) else [value]):
+        if isinstance(v, float) and not math.isfinite(v):
+            raise InputError(f"{_option(dest)} must be a finite number, got {v!r}")
+        if v < lo or (v == lo and not inclusive):
+            raise InputError(f"{_option(dest)} must be {'>=' if inclusive else '>'} {lo:g}, "
+                             f"got {v!r}")
+
+
+def _check_output(dest: str, path: str, overwrite: bool) -> None:
+    opt, p = _option(dest), Path(path)
+    if dest in OUTPUT_DIRS:
+        if p.exists() and not p.is_dir():
+            raise InputError(f"{opt} {path}: exists and is not a folder")
+        folder = p if p.is_dir() else p.parent
+    else:
+        if p.is_dir():
+            raise InputError(f"{opt} {path}: is a folder, expected a file name")
+        if p.exists() and not p.is_file():
+            raise InputError(f"{opt} {path}: exists and is not a regular file")
+        if dest == "log" and p.exists() and not overwrite:
+            raise InputError(f"{opt} {path}: exists; give --overwrite to replace it")
+        folder = p.parent
+    folder = folder if str(folder) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"{opt} {path}: folder {folder} does not exist")
+    try:  # the real test (os.access says yes to root on a read-only mount)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".mjflap-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise InputError(f"{opt} {path}: cannot write in {folder} ({e.strerror or e})") from None
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Every check that needs no computing, before the command runs.
+
+    Numbers in range (:data:`NUMERIC_RANGES`), output files writable and not
+    folders (:data:`OUTPUT_FILES`, :data:`OUTPUT_DIRS`; an existing ``--log``
+    only with ``--overwrite``), input files existing (a coefficient set is checked by its loader,
+    before anything is computed),
+    ``--subsample`` a list of integers, matplotlib present for a plot.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Raises
+    ------
+    InputError
+        The first problem found, in one line.
+    """
+    given = {k: v for k, v in vars(args).items() if v is not None}
+    for dest, value in given.items():
+        if dest in NUMERIC_RANGES:
+            _check_number(dest, value)
+    for dest in INPUT_FILES:
+        if dest in given and not Path(given[dest]).is_file():
+            raise InputError(f"{_option(dest)} {given[dest]}: " + (
+                "not a regular file" if Path(given[dest]).exists() else "no such file"))
+    for dest, folders in (("aero", False), ("coeffs", False), ("fit", True), ("predict", True)):
+        specs = given.get(dest) or []
+        for spec in [specs] if isinstance(specs, str) else specs:
+            p = Path(spec)  # e.g. /dev/zero would be read for ever
+            if p.exists() and not (p.is_file() or (folders and p.is_dir())):
+                raise InputError(f"{_option(dest)} {spec}: not a regular file")
+    if given.get("subsample"):
+        parts = given["subsample"].split(",")
+        if not all(s.strip().isdigit() and int(s) >= 1 for s in parts):
+            raise InputError(f"--subsample expects comma-separated integers >= 1, got "
+                             f"{given['subsample']!r}")
+    for dest in (*OUTPUT_FILES, *OUTPUT_DIRS):
+        if given.get(dest):
+            _check_output(dest, given[dest], bool(given.get("overwrite")))
+    written = [given[d] for d in (*OUTPUT_FILES, *OUTPUT_DIRS) if given.get(d)]
+    if len(set(map(os.path.abspath, written))) < len(written):
+        raise InputError("two outputs name the same file: " + ", ".join(written))
+    if any(given.get(d) for d in _PLOTS):
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            raise InputError(f"plots need matplotlib, which is not installed: {_PLOT_HINT}")
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``mjflap <command>: <problem>``, exit 2.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        As for :class:`argparse.ArgumentParser`.
+    """
+
+    def error(self, message: str):
+        """Print ``message`` as one line and exit 2.
+
+        Parameters
+        ----------
+        message : str
+            argparse's message.
+        """
+        self.exit(2, f"{self.prog}: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return text or type(e).__name__
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Check ``args`` (:func:`check_arguments`) and run ``args.func``; every error
+    becomes one line ``mjflap <command>: ...`` on stderr.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (``command``, ``func`` set by the subparser).
+
+    Returns
+    -------
+    int
+        The command's status; 2 for bad input (:class:`~mjflap.errors.InputError`,
+        a missing file), 1 for a runtime failure (a write, a diverged simulation,
+        out of memory, an internal error), 130 when interrupted.
+    """
+    name = f"mjflap {args.command}"
+    try:
+        check_arguments(args)
+        return args.func(args)
+    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
+        sys.stderr.close()
+        return 0
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - the one place every error becomes one line
+        if os.environ.get("MJFLAP_DEBUG"):
+            raise
+        if isinstance(e, (InputError, FileNotFoundError, IsADirectoryError,
+                          NotADirectoryError)) or (isinstance(e, MjflapError) and not
+                                                   isinstance(e, (SimulationError, OutputError))):
+            code, what = 2, "error"
+        elif isinstance(e, (MjflapError, OSError, MemoryError)):
+            code, what = 1, "failed"
+        else:
+            code, what = 1, (f"internal error ({type(e).__name__}; MJFLAP_DEBUG=1 shows the "
+                              "traceback)")
+        print(f"{name}: {what}: {_one_line(e)}", file=sys.stderr)
+        return code
+

@@ -1,0 +1,275 @@
+"""``mjflap fly``: flight in MuJoCo, by default released from the periodic hover orbit.
+
+The orbit (:func:`mjflap.flight.orbit.periodic_trim`) comes from the on-disk
+cache (:mod:`mjflap.flight.cache`) after its first solve; ``--untrimmed`` flies
+the ``--kinematics`` preset from rest at the hover keyframe instead. Phases
+over ~2 s (first-use compile, trim, flight) report on stderr when it is a
+terminal or with ``--progress`` (:class:`Progress`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from mjflap.cli import add_log_arguments, flight_log, trim_model
+from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs
+from mjflap.errors import InputError, SimulationError
+
+__all__ = ["Progress", "add_fly_parser", "cmd_fly"]
+
+
+class Progress:
+    """Phase lines and the flight's bar on stderr (a TTY, or ``--progress``).
+
+    Parameters
+    ----------
+    command : str
+        The subcommand, prefixed to every line.
+    enabled : bool
+        Print anything at all.
+    """
+
+    def __init__(self, command: str, enabled: bool) -> None:
+        self.command, self.enabled = command, enabled
+
+    def phase(self, what: str, run: Callable[[], object]):
+        """Run ``run()`` between a start line and a ``done in X s`` line.
+
+        Parameters
+        ----------
+        what : str
+            The phase, e.g. ``"solving the periodic hover orbit"``.
+        run : callable
+            The work.
+
+        Returns
+        -------
+        object
+            What ``run`` returned.
+        """
+        t0 = time.perf_counter()
+        self.line(f"{what} ...")
+        value = run()
+        self.line(f"{what}: done in {time.perf_counter() - t0:.1f} s")
+        return value
+
+    def line(self, text: str) -> None:
+        """One line on stderr when enabled.
+
+        Parameters
+        ----------
+        text : str
+            The line.
+        """
+        if self.enabled:
+            sys.stderr.write(f"mjflap {self.command}: {text}\n")
+            sys.stderr.flush()
+
+    def bar(self, fraction: float) -> None:
+        """The flight's progress bar (``Simulation.run(progress=...)``).
+
+        Parameters
+        ----------
+        fraction : float
+            Done so far, 0 to 1.
+        """
+        n = int(round(30 * fraction))
+        sys.stderr.write(f"\rmjflap {self.command} [{'#' * n}{'.' * (30 - n)}] "
+                         f"{100 * fraction:5.1f} %")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _fly_start(args: argparse.Namespace) -> bool:
+    """True: release from the periodic hover orbit (the default); False: the
+    untrimmed ``--kinematics`` from rest (``--untrimmed``, or implied, with a
+    note, by ``--fixed-body`` / ``--wind`` / ``--kinematics``)."""
+    if args.untrimmed and args.from_trim:
+        raise InputError("--from-trim and --untrimmed contradict each other; give one")
+    if args.untrimmed:
+        if args.perturb or args.perturb_plot:
+            raise InputError("--perturb and --perturb-plot perturb the periodic hover orbit; "
+                             "drop --untrimmed")
+        return False
+    if args.from_trim or args.perturb or args.perturb_plot:
+        return True
+    implied = [o for o, v in (("--fixed-body", args.fixed_body), ("--wind", any(args.wind)),
+                              ("--kinematics", args.kinematics is not None)) if v]
+    if implied:
+        print(f"mjflap fly: note: {' and '.join(implied)} given: flying the untrimmed "
+              f"kinematics from rest (the periodic hover orbit is for the free body in still "
+              f"air; add --untrimmed to say so and silence this note)", file=sys.stderr)
+        return False
+    return True
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    """Free (or held) flight in MuJoCo with injected quasi-steady loads."""
+    from mjflap.sim.simulation import load_simulation
+
+    trimmed = _fly_start(args)
+    progress = Progress("fly", args.progress or (sys.stderr.isatty() and not args.no_progress))
+    orbit = cache = None
+    if trimmed:  # release from the periodic hover orbit (mjflap.flight.orbit)
+        orbit, sim, delta, cache = _trimmed_simulation(args, progress)
+    else:
+        sim = progress.phase("building the simulation (the first run compiles kernels, "
+                             "~30 s)", lambda: load_simulation(
+                                 args.model, args.kinematics or "hawkmoth-hover", args.aero,
+                                 wind=tuple(args.wind), fixed_body=args.fixed_body))
+    t0 = time.perf_counter()
+    progress.line(f"flying {args.wingbeats:g} wingbeats")
+    with flight_log(args, sim):  # --log (flight log block)
+        traj = sim.run(args.wingbeats, progress=progress.bar if progress.enabled else None)
+    wall = time.perf_counter() - t0
+    pos, vel = sim.body_state()
+    out = {
+        "wingbeats": args.wingbeats,
+        "start": "periodic hover orbit" if trimmed else "untrimmed kinematics from rest",
+        "steps": len(traj),
+        "sim_time_s": float(sim.data.time),
+        "wall_time_s": wall,
+        "kinematics": sim.kinematics.name,
+        "coefficients": sim.coeffs.name,
+        "fixed_body": sim.fixed_body,
+        "wind_m_s": list(args.wind),
+        "tracking_rms_deg": float(np.degrees(np.sqrt(np.mean(traj.tracking_error ** 2)))),
+        "mean_aero_force_N": traj.total_force.mean(0).tolist(),
+        "mean_aero_power_W": float(traj.power.sum(1).mean()),
+        "final_body_position_m": pos.tolist(),
+        "final_body_velocity_m_s": vel.tolist(),
+    }
+    outputs = Outputs("fly")
+    if args.save:
+        outputs.write("--save", args.save, _trajectory_writer(traj), out, "trajectory",
+                      fallback=True)
+    if orbit is not None:
+        _report_from_trim(args, out, orbit, sim, traj, delta, outputs)
+        out["from_trim"]["cache"] = cache
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        _print_flight(args, out, orbit, wall, pos)
+    return outputs.finish()
+
+
+def _trajectory_writer(traj) -> Callable[[str], None]:
+    def write(path: str) -> None:
+        with open(path, "wb") as fh:  # a file object: numpy adds no ".npz" to the name
+            traj.save(fh)
+    return write
+
+
+def _print_flight(args: argparse.Namespace, out: dict, orbit, wall: float, pos) -> None:
+    f = out["mean_aero_force_N"]
+    print(f"{out['wingbeats']:g} wingbeats ({out['sim_time_s']:.4f} s simulated in "
+          f"{wall:.2f} s): mean aerodynamic force ({f[0] * 1e3:.3f}, {f[1] * 1e3:.3f}, "
+          f"{f[2] * 1e3:.3f}) mN, tracking RMS {out['tracking_rms_deg']:.3f} deg, body at "
+          f"{np.round(pos, 4).tolist()} m")
+    if orbit is not None:
+        fr = out["from_trim"]
+        dev = fr["deviation_norm_scaled_per_wingbeat"]
+        print(f"  from the periodic trim (f = {orbit.frequency:.6g} Hz): scaled deviation "
+              f"{dev[0]:.3g} -> {dev[-1]:.3g} over {len(dev) - 1} wingbeats, max drift "
+              f"{fr['max_position_drift_m']:.3g} m" + (f"; plot {out['perturb_plot']}"
+                                                       if "perturb_plot" in out else ""))
+        if fr["max_position_drift_m"] > 0.01:
+            print("  the open-loop hover orbit is unstable (Floquet multipliers: mjflap "
+                  "stability), so the body leaves it")
+    else:
+        print("  untrimmed kinematics from rest (the default, without --untrimmed, starts "
+              "from the periodic hover orbit)")
+
+
+def _trimmed_simulation(args: argparse.Namespace, progress: Progress):
+    """(orbit, simulation on the orbit plus --perturb, perturbation vector, cache
+    status); the orbit comes from the on-disk cache (:mod:`mjflap.flight.cache`)."""
+    from mjflap.flight.body_state import free_root, parse_perturbation, perturbation_vector
+    from mjflap.flight.cache import cached_periodic_trim
+    from mjflap.flight.trim import trim
+    from mjflap.sim.model import DEFAULT_MODEL_PATH, load_model
+
+    if args.fixed_body:
+        raise InputError("--from-trim flies the free body; drop --fixed-body")
+    if any(args.wind):
+        raise InputError("--from-trim: the periodic trim is for still air; drop --wind")
+    if args.kinematics is not None:
+        raise InputError("--kinematics sets the untrimmed kinematics; the periodic hover "
+                         "orbit solves its own: add --untrimmed or drop --kinematics")
+    delta = parse_perturbation(args.perturb or "")
+    model, geometry, cs = trim_model(args)  # the averaged trim of the model's morphology
+    model = load_model() if model is None else model
+    free_root(model, "--from-trim")  # a model without the free joint: say so first
+    averaged = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
+                              lambda: trim(cs, geometry=geometry))
+    model_bytes = Path(args.model or DEFAULT_MODEL_PATH).read_bytes()
+    orbit, cache = progress.phase(
+        "periodic hover orbit (cached after the first solve, 4-14 s)",
+        lambda: cached_periodic_trim(cs, model, averaged, model_bytes,
+                                     use_cache=not args.no_cache))
+    progress.line(f"trim cache: {cache}")
+    if not orbit.converged:
+        raise SimulationError(f"--from-trim: periodic trim did not converge ({orbit.reason})")
+    return orbit, orbit.simulation(delta), perturbation_vector(delta), cache
+
+
+def _report_from_trim(args, out: dict, orbit, sim, traj, delta, outputs) -> None:
+    from mjflap.flight import floquet
+
+    flight = floquet.flight_from_trajectory(orbit, sim, traj, delta)
+    out["from_trim"] = {"periodic_trim": orbit.to_dict(), **flight.to_dict()}
+    if args.perturb_plot:
+        fl = floquet.floquet(orbit)
+        pred = fl.predict(flight.deviation[0], len(flight.states) - 1)
+        out["from_trim"]["floquet_predicted_norm_per_wingbeat"] = np.linalg.norm(
+            pred * flight.scale, axis=1).tolist()
+        out["from_trim"]["floquet_multipliers"] = [[float(m.real), float(m.imag)]
+                                                   for m in fl.multipliers]
+        title = f"perturbation {args.perturb or '(none)'} from the periodic hover orbit"
+        outputs.write("--perturb-plot", args.perturb_plot,
+                      lambda p: floquet.plot_perturbation(flight, fl, p, title), out,
+                      "perturb_plot")
+
+
+def add_fly_parser(sub) -> None:
+    y = sub.add_parser("fly", help="simulate flight in MuJoCo with quasi-steady wing loads "
+                       "(default: released from the periodic hover orbit)")
+    y.add_argument("--model", metavar="FILE", help="MJCF model file (default: the packaged "
+                   "hawkmoth)")
+    y.add_argument("--kinematics", choices=KINEMATICS_PRESETS, default=None,
+                   help="kinematics preset of an --untrimmed flight (default hawkmoth-hover; "
+                   "the periodic hover orbit solves its own)")
+    y.add_argument("--aero", default="bem", metavar="SET|FILE", help=AERO_HELP)
+    y.add_argument("--wingbeats", type=float, default=10.0, metavar="N",
+                   help="wingbeats to fly, > 0, fractional allowed (default 10)")
+    y.add_argument("--wind", type=float, nargs=3, default=[0.0, 0.0, 0.0],
+                   metavar=("U", "V", "W"), help="uniform wind, world frame [m/s] (implies "
+                   "--untrimmed)")
+    y.add_argument("--fixed-body", action="store_true", help="hold the body still (implies "
+                   "--untrimmed)")
+    y.add_argument("--save", metavar="PATH.npz", help="write the trajectory (.npz)")
+    y.add_argument("--progress", action="store_true", help="phases and a progress bar on "
+                   "stderr even when it is not a terminal")
+    y.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    y.add_argument("--from-trim", action="store_true", help="start from the periodic hover "
+                   "orbit found in MuJoCo (the default; kept for scripts)")
+    y.add_argument("--untrimmed", action="store_true", help="fly the --kinematics preset "
+                   "from rest at the hover keyframe instead of the periodic hover orbit")
+    y.add_argument("--no-cache", action="store_true", help="solve the periodic orbit afresh, "
+                   "neither reading nor writing the trim cache ($MJFLAP_CACHE_DIR, else "
+                   "$XDG_CACHE_HOME/mjflap or ~/.cache/mjflap)")
+    y.add_argument("--perturb", metavar="STATE=VALUE,...", help="body-state perturbation at "
+                   "release, e.g. u=0.01,q=0.5 (u w v m/s; q p r rad/s; theta phi rad)")
+    y.add_argument("--perturb-plot", metavar="OUT.png", help="deviation from the orbit per "
+                   "wingbeat against the Floquet prediction")
+    y.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_log_arguments(y)  # --log FILE [--log-every N] (flight log block)
+    y.set_defaults(func=cmd_fly)

@@ -1,0 +1,238 @@
+"""On-disk cache of periodic hover orbits (:func:`mjflap.flight.orbit.periodic_trim`).
+
+The shooting solve of the periodic orbit costs 4-14 s; ``mjflap fly`` starts
+from the orbit by default, so the solved orbit is kept on disk and reused.
+
+Where: ``$MJFLAP_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/mjflap``, else
+``~/.cache/mjflap``; one JSON file per orbit under ``periodic-trim/``.
+
+Key (SHA-256, :func:`orbit_key`): the model file's bytes, the coefficient set
+(:meth:`~mjflap.core.coefficients.CoefficientSet.to_dict`), the averaged trim
+the solve starts from (its solved kinematics and attitude, which carry the
+base kinematics and the morphology) and the code version (mjflap's version and
+the hash of all its sources, :func:`mjflap.jit.package_source_hash`). Any edit
+to any of them is a new key.
+
+Never trusted: an entry is used only if it parses, names its own key, its
+payload's SHA-256 matches, every array has its shape and is finite, AND one
+wingbeat flown in MuJoCo from the stored phase-0 state returns to it within
+the solve's tolerances (:data:`mjflap.flight.orbit.TOLERANCES`) -- the defining
+property of the orbit, checked in ~1 ms. Anything else is ignored (reported as
+``"invalid"``) and the orbit is solved again and rewritten (atomically: a
+temporary file renamed over the entry). Floats are stored as their shortest
+round-trip repr, so a cached orbit flies bit-identically to a fresh one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.core.kinematics import HoverParameters
+from mjflap.flight.body_state import free_root, state_of
+from mjflap.flight.orbit import RESIDUALS, TOLERANCES, OrbitStart, PeriodicTrim, periodic_trim
+from mjflap.flight.trim import TrimResult
+
+__all__ = ["FORMAT", "cache_dir", "cached_periodic_trim", "orbit_key"]
+
+#: Format tag of a cache entry (bumped when the layout changes).
+FORMAT = "mjflap-periodic-trim/1"
+_SCALARS = ("converged", "reason", "lateral_residual", "timestep", "steps_per_wingbeat",
+            "mean_pitch", "pitch_range", "wing_tracking_offset", "iterations", "passes",
+            "beats_simulated", "elapsed_s")
+
+
+def cache_dir() -> Path:
+    """The cache directory of mjflap (it may not exist yet).
+
+    Returns
+    -------
+    Path
+        ``$MJFLAP_CACHE_DIR``, else ``$XDG_CACHE_HOME/mjflap``, else
+        ``~/.cache/mjflap``.
+    """
+    env = os.environ.get("MJFLAP_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "mjflap"
+
+
+def orbit_key(model_bytes: bytes, coeffs: CoefficientSet, averaged: TrimResult) -> str:
+    """Cache key of the periodic orbit of a model, coefficient set and averaged trim.
+
+    Parameters
+    ----------
+    model_bytes : bytes
+        The model file's bytes (MJCF).
+    coeffs : CoefficientSet
+        The aerodynamic coefficients (rescaled onto the planform and density used).
+    averaged : TrimResult
+        The averaged trim the solve starts from (its kinematics and attitude).
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
+    from mjflap._version import __version__
+    from mjflap.jit import package_source_hash
+
+    cfg = averaged.config
+    h = hashlib.sha256()
+    for part in (FORMAT.encode(), __version__.encode(), package_source_hash(),
+                 hashlib.sha256(model_bytes).digest(),
+                 json.dumps(coeffs.to_dict(), sort_keys=True, default=repr).encode(),
+                 json.dumps({"left": dataclasses.asdict(cfg.left),
+                             "right": dataclasses.asdict(cfg.right),
+                             "body_pitch": cfg.body_pitch, "body_roll": cfg.body_roll,
+                             "weight_N": averaged.weight_N}, sort_keys=True).encode()):
+        h.update(len(part).to_bytes(8, "little"))
+        h.update(part)
+    return h.hexdigest()
+
+
+def _payload(orbit: PeriodicTrim) -> dict:
+    st = orbit.start
+    return {
+        "parameters": dataclasses.asdict(orbit.parameters),
+        "start": {"body": st.body.tolist(), "position": st.position.tolist(),
+                  "wing_qpos_offset": st.wing_qpos_offset.tolist(),
+                  "wing_qvel_offset": st.wing_qvel_offset.tolist(),
+                  "qacc": None if st.qacc is None else st.qacc.tolist()},
+        "residuals": dict(orbit.residuals),
+        **{k: getattr(orbit, k) for k in _SCALARS},
+    }
+
+
+def _digest(payload: dict) -> str:
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def _array(values, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(values, dtype=float)
+    if a.shape != shape or not np.all(np.isfinite(a)):
+        raise ValueError(f"array of shape {a.shape}, expected {shape} and finite")
+    return a
+
+
+def _orbit_from(payload: dict, model: mujoco.MjModel, coeffs: CoefficientSet,
+                averaged: TrimResult) -> PeriodicTrim:
+    s = payload["start"]
+    qacc = None if s["qacc"] is None else _array(s["qacc"], (model.nv,))
+    start = OrbitStart(body=_array(s["body"], (8,)), position=_array(s["position"], (3,)),
+                       wing_qpos_offset=_array(s["wing_qpos_offset"], (6,)),
+                       wing_qvel_offset=_array(s["wing_qvel_offset"], (6,)), qacc=qacc)
+    params = HoverParameters(**{k: float(v) for k, v in payload["parameters"].items()})
+    residuals = {k: float(payload["residuals"][k]) for k in RESIDUALS}
+    sc = {k: payload[k] for k in _SCALARS}
+    if not (sc["converged"] is True and isinstance(sc["steps_per_wingbeat"], int)
+            and sc["steps_per_wingbeat"] > 0):
+        raise ValueError("not a converged orbit")
+    return PeriodicTrim(parameters=params, start=start, residuals=residuals, averaged=averaged,
+                        model=model, coeffs=coeffs, **sc)
+
+
+def _returns_to_itself(orbit: PeriodicTrim) -> bool:
+    """One wingbeat from the orbit's phase-0 state returns to it within TOLERANCES."""
+    qadr, vadr = free_root(orbit.model, "periodic-trim cache")
+    sim = orbit.simulation(record_every=orbit.steps_per_wingbeat)
+    x0, p0, _ = state_of(sim.data.qpos, sim.data.qvel, qadr, vadr)
+    sim.run(1)
+    x1, p1, _ = state_of(sim.data.qpos, sim.data.qvel, qadr, vadr)
+    r = np.array([x1[0] - x0[0], x1[1] - x0[1], x1[2] - x0[2], x1[3] - x0[3],
+                  p1[0] - p0[0], p1[2] - p0[2]])
+    tol = np.array([TOLERANCES[k] for k in RESIDUALS])
+    return bool(np.all(np.abs(r) <= tol))
+
+
+def _read(path: Path, key: str, model: mujoco.MjModel, coeffs: CoefficientSet,
+          averaged: TrimResult) -> PeriodicTrim | None:
+    try:
+        entry = json.loads(path.read_text())
+        payload = entry["payload"]
+        if entry.get("format") != FORMAT or entry.get("key") != key \
+                or entry.get("sha256") != _digest(payload):
+            return None
+        orbit = _orbit_from(payload, model, coeffs, averaged)
+        if not math.isclose(orbit.timestep * orbit.steps_per_wingbeat * orbit.frequency, 1.0,
+                            rel_tol=1e-12):
+            return None
+        return orbit if _returns_to_itself(orbit) else None
+    except Exception:  # noqa: BLE001 - a broken entry of any kind is ignored, never trusted
+        return None
+
+
+def _write(path: Path, key: str, orbit: PeriodicTrim) -> str:
+    payload = _payload(orbit)
+    text = json.dumps({"format": FORMAT, "key": key, "sha256": _digest(payload),
+                       "payload": payload}, sort_keys=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as exc:
+        return f"not written ({exc.strerror or exc})"
+    return "written"
+
+
+def cached_periodic_trim(coeffs: CoefficientSet, model: mujoco.MjModel, averaged: TrimResult,
+                         model_bytes: bytes, *, use_cache: bool = True,
+                         solve: Callable[..., PeriodicTrim] = periodic_trim
+                         ) -> tuple[PeriodicTrim, str]:
+    """The periodic hover orbit, from the cache when a valid entry exists (module doc).
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients.
+    model : mujoco.MjModel
+        The free-flying insect.
+    averaged : TrimResult
+        The averaged trim to start the solve from (part of the key).
+    model_bytes : bytes
+        The model file's bytes (part of the key).
+    use_cache : bool, default True
+        False: solve afresh, neither read nor write the cache.
+    solve : callable, default :func:`~mjflap.flight.orbit.periodic_trim`
+        The solver, ``solve(coeffs, model, averaged=averaged)``.
+
+    Returns
+    -------
+    orbit : PeriodicTrim
+        The orbit (converged or not; only converged orbits are stored).
+    status : str
+        ``"hit"`` (read from the cache), ``"miss: written"``, ``"invalid:
+        rewritten"`` (an entry existed and failed the checks), ``"... not
+        written (reason)"`` or ``"off"``, with the entry's path.
+    """
+    if not use_cache:
+        return solve(coeffs, model, averaged=averaged), "off"
+    key = orbit_key(model_bytes, coeffs, averaged)
+    path = cache_dir() / "periodic-trim" / f"{key}.json"
+    existed = path.is_file()
+    if existed:
+        orbit = _read(path, key, model, coeffs, averaged)
+        if orbit is not None:
+            return orbit, f"hit {path}"
+    orbit = solve(coeffs, model, averaged=averaged)
+    state = "invalid entry" if existed else "miss"
+    if not orbit.converged:
+        return orbit, f"{state}: not converged, not stored"
+    return orbit, f"{state}: {_write(path, key, orbit)} {path}"
