@@ -492,9 +492,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.set_defaults(func=cmd_forces)
     _add_trim_parsers(sub)  # trim/stability/optimize
     _add_replay_parser(sub)  # flight log
-    from mjflap.cli.fly import add_fly_parser
+    from mjflap.cli.fly import FlyHooks, add_fly_parser
 
-    add_fly_parser(sub)  # simulation (mjflap.sim)
+    add_fly_parser(sub, FlyHooks(add_log_arguments, flight_log, trim_model))  # mjflap.sim
     return p
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``mjflap`` command line (errors: :func:`mjflap.cli.checks.run_command`).

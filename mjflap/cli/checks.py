@@ -210,7 +210,8 @@ def check_arguments(args: argparse.Namespace) -> None:
     for dest in INPUT_FILES:
         if dest in given and not Path(given[dest]).is_file():
             raise InputError(f"{_option(dest)} {given[dest]}: " + (
-                "not a regular file" if Path(given[dest]).exists() else "no such file"))
+                "not a regular file" if Path(given[dest]).exists() else
+                f"no {'model ' if dest == 'model' else ''}file there"))
     for dest, folders in (("aero", False), ("coeffs", False), ("fit", True), ("predict", True)):
         specs = given.get(dest) or []
         for spec in [specs] if isinstance(specs, str) else specs:

@@ -10,19 +10,42 @@ terminal or with ``--progress`` (:class:`Progress`).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mjflap.cli import add_log_arguments, flight_log, trim_model
 from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs
 from mjflap.errors import InputError, SimulationError
 
-__all__ = ["Progress", "add_fly_parser", "cmd_fly"]
+__all__ = ["FlyHooks", "Progress", "add_fly_parser", "cmd_fly"]
+
+
+@dataclass(frozen=True)
+class FlyHooks:
+    """What ``mjflap fly`` shares with the other commands (given by
+    :func:`mjflap.cli.build_parser`, so that this module does not import its package).
+
+    Parameters
+    ----------
+    log_arguments : callable
+        Adds ``--log`` and its options to a parser (:func:`mjflap.cli.add_log_arguments`).
+    flight_log : callable
+        ``flight_log(args, sim)``: context manager logging the flight
+        (:func:`mjflap.cli.flight_log`).
+    trim_model : callable
+        ``trim_model(args)``: (model or None, body geometry, coefficients) of
+        ``--model`` / ``--aero`` (:func:`mjflap.cli.trim_model`).
+    """
+
+    log_arguments: Callable
+    flight_log: Callable
+    trim_model: Callable
 
 
 class Progress:
@@ -111,15 +134,28 @@ def _fly_start(args: argparse.Namespace) -> bool:
     return True
 
 
-def cmd_fly(args: argparse.Namespace) -> int:
-    """Free (or held) flight in MuJoCo with injected quasi-steady loads."""
+def cmd_fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
+    """Free (or held) flight in MuJoCo with injected quasi-steady loads.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``mjflap fly`` command line.
+    hooks : FlyHooks
+        The flight log and the model/coefficients of ``--model`` / ``--aero``.
+
+    Returns
+    -------
+    int
+        0, or raises (:func:`mjflap.cli.checks.run_command` makes it one line).
+    """
     from mjflap.sim.simulation import load_simulation
 
     trimmed = _fly_start(args)
     progress = Progress("fly", args.progress or (sys.stderr.isatty() and not args.no_progress))
     orbit = cache = None
     if trimmed:  # release from the periodic hover orbit (mjflap.flight.orbit)
-        orbit, sim, delta, cache = _trimmed_simulation(args, progress)
+        orbit, sim, delta, cache = _trimmed_simulation(args, progress, hooks.trim_model)
     else:
         sim = progress.phase("building the simulation (the first run compiles kernels, "
                              "~30 s)", lambda: load_simulation(
@@ -127,7 +163,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                                  wind=tuple(args.wind), fixed_body=args.fixed_body))
     t0 = time.perf_counter()
     progress.line(f"flying {args.wingbeats:g} wingbeats")
-    with flight_log(args, sim):  # --log (flight log block)
+    with hooks.flight_log(args, sim):  # --log (flight log block)
         traj = sim.run(args.wingbeats, progress=progress.bar if progress.enabled else None)
     wall = time.perf_counter() - t0
     pos, vel = sim.body_state()
@@ -189,7 +225,7 @@ def _print_flight(args: argparse.Namespace, out: dict, orbit, wall: float, pos) 
               "from the periodic hover orbit)")
 
 
-def _trimmed_simulation(args: argparse.Namespace, progress: Progress):
+def _trimmed_simulation(args: argparse.Namespace, progress: Progress, trim_model: Callable):
     """(orbit, simulation on the orbit plus --perturb, perturbation vector, cache
     status); the orbit comes from the on-disk cache (:mod:`mjflap.flight.cache`)."""
     from mjflap.flight.body_state import free_root, parse_perturbation, perturbation_vector
@@ -239,7 +275,16 @@ def _report_from_trim(args, out: dict, orbit, sim, traj, delta, outputs) -> None
                       "perturb_plot")
 
 
-def add_fly_parser(sub) -> None:
+def add_fly_parser(sub, hooks: FlyHooks) -> None:
+    """The ``fly`` subparser.
+
+    Parameters
+    ----------
+    sub : argparse subparsers action
+        Where to add it.
+    hooks : FlyHooks
+        The shared log arguments, flight log and model loading.
+    """
     y = sub.add_parser("fly", help="simulate flight in MuJoCo with quasi-steady wing loads "
                        "(default: released from the periodic hover orbit)")
     y.add_argument("--model", metavar="FILE", help="MJCF model file (default: the packaged "
@@ -271,5 +316,5 @@ def add_fly_parser(sub) -> None:
     y.add_argument("--perturb-plot", metavar="OUT.png", help="deviation from the orbit per "
                    "wingbeat against the Floquet prediction")
     y.add_argument("--json", action="store_true", help="print the result as JSON")
-    add_log_arguments(y)  # --log FILE [--log-every N] (flight log block)
-    y.set_defaults(func=cmd_fly)
+    hooks.log_arguments(y)  # --log FILE [--log-every N] (flight log block)
+    y.set_defaults(func=functools.partial(cmd_fly, hooks=hooks))
