@@ -23,6 +23,7 @@ from mjflap.cli.checks import (
     KINEMATICS_PRESETS,
     Outputs,
     Parser,
+    Progress,
     run_command,
 )
 from mjflap.constants import AIR_DENSITY
@@ -226,13 +227,18 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
             model = load_model()
         stability.require_free_model(model)  # before anything runs
-    tr = _run_trim(args, geometry, cs)
+    progress = Progress("stability", args.progress or (sys.stderr.isatty()
+                                                        and not args.no_progress))
+    tr = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
+                        lambda: _run_trim(args, geometry, cs))
     res = stability.averaged_stability(cs, trim_result=tr)
     if not args.no_floquet:  # periodic trim + Floquet analysis in MuJoCo (flight.orbit, .floquet)
-        res = stability.with_floquet(res, cs, model)
+        res = progress.phase("periodic hover orbit and Floquet analysis in MuJoCo (10-30 s)",
+                             lambda: stability.with_floquet(res, cs, model))
         # verification flight from the orbit, logged with --log (flight log block)
-        res = stability.verification_flight(res, args.wingbeats,
-                                            attach=lambda sim: flight_log(args, sim))
+        res = progress.phase(f"verification flight, {args.wingbeats} wingbeats",
+                             lambda: stability.verification_flight(
+                                 res, args.wingbeats, attach=lambda sim: flight_log(args, sim)))
     out = res.to_dict()
     if args.json:
         print(json.dumps(out, indent=1))
@@ -317,6 +323,9 @@ def _add_trim_parsers(sub) -> None:
     s.add_argument("--wingbeats", type=int, default=5, metavar="N", help="verification "
                    "flight from the periodic orbit (logged with --log), wingbeats >= 1 "
                    "(default 5)")
+    s.add_argument("--progress", action="store_true", help="phase lines on stderr even when "
+                   "it is not a terminal")
+    s.add_argument("--no-progress", action="store_true", help="no progress on stderr")
     add_log_arguments(s)  # --log FILE [--log-every N] (flight log block)
     s.set_defaults(func=cmd_stability)
     o = sub.add_parser("optimize", help="power-optimal eq 4.1 kinematics (paper section 4)")

@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from mjflap.errors import InputError, MjflapError, SimulationError
 
 __all__ = ["AERO_HELP", "COEFFICIENT_SETS", "HOVER_FIELDS", "INPUT_FILES", "KINEMATICS_PRESETS",
            "NUMERIC_RANGES", "OUTPUT_DIRS", "OUTPUT_FILES", "OutputError", "Outputs", "Parser",
+           "Progress",
            "check_arguments", "run_command"]
 
 #: Kinematics presets (the keys of :data:`mjflap.core.kinematics.PRESETS`; a
@@ -234,6 +236,69 @@ def check_arguments(args: argparse.Namespace) -> None:
 
         if importlib.util.find_spec("matplotlib") is None:
             raise InputError(f"plots need matplotlib, which is not installed: {_PLOT_HINT}")
+
+
+class Progress:
+    """Phase lines and the flight's bar on stderr (a TTY, or ``--progress``).
+
+    Parameters
+    ----------
+    command : str
+        The subcommand, prefixed to every line.
+    enabled : bool
+        Print anything at all.
+    """
+
+    def __init__(self, command: str, enabled: bool) -> None:
+        self.command, self.enabled = command, enabled
+
+    def phase(self, what: str, run: Callable[[], object]):
+        """Run ``run()`` between a start line and a ``done in X s`` line.
+
+        Parameters
+        ----------
+        what : str
+            The phase, e.g. ``"solving the periodic hover orbit"``.
+        run : callable
+            The work.
+
+        Returns
+        -------
+        object
+            What ``run`` returned.
+        """
+        t0 = time.perf_counter()
+        self.line(f"{what} ...")
+        value = run()
+        self.line(f"{what}: done in {time.perf_counter() - t0:.1f} s")
+        return value
+
+    def line(self, text: str) -> None:
+        """One line on stderr when enabled.
+
+        Parameters
+        ----------
+        text : str
+            The line.
+        """
+        if self.enabled:
+            sys.stderr.write(f"mjflap {self.command}: {text}\n")
+            sys.stderr.flush()
+
+    def bar(self, fraction: float) -> None:
+        """The flight's progress bar (``Simulation.run(progress=...)``).
+
+        Parameters
+        ----------
+        fraction : float
+            Done so far, 0 to 1.
+        """
+        n = int(round(30 * fraction))
+        sys.stderr.write(f"\rmjflap {self.command} [{'#' * n}{'.' * (30 - n)}] "
+                         f"{100 * fraction:5.1f} %")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
 
 
 class Parser(argparse.ArgumentParser):

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs
+from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs, Progress
 from mjflap.errors import InputError, SimulationError
 
-__all__ = ["FlyHooks", "Progress", "add_fly_parser", "cmd_fly"]
+__all__ = ["FlyHooks", "add_fly_parser", "cmd_fly"]
 
 
 @dataclass(frozen=True)
@@ -46,69 +46,6 @@ class FlyHooks:
     log_arguments: Callable
     flight_log: Callable
     trim_model: Callable
-
-
-class Progress:
-    """Phase lines and the flight's bar on stderr (a TTY, or ``--progress``).
-
-    Parameters
-    ----------
-    command : str
-        The subcommand, prefixed to every line.
-    enabled : bool
-        Print anything at all.
-    """
-
-    def __init__(self, command: str, enabled: bool) -> None:
-        self.command, self.enabled = command, enabled
-
-    def phase(self, what: str, run: Callable[[], object]):
-        """Run ``run()`` between a start line and a ``done in X s`` line.
-
-        Parameters
-        ----------
-        what : str
-            The phase, e.g. ``"solving the periodic hover orbit"``.
-        run : callable
-            The work.
-
-        Returns
-        -------
-        object
-            What ``run`` returned.
-        """
-        t0 = time.perf_counter()
-        self.line(f"{what} ...")
-        value = run()
-        self.line(f"{what}: done in {time.perf_counter() - t0:.1f} s")
-        return value
-
-    def line(self, text: str) -> None:
-        """One line on stderr when enabled.
-
-        Parameters
-        ----------
-        text : str
-            The line.
-        """
-        if self.enabled:
-            sys.stderr.write(f"mjflap {self.command}: {text}\n")
-            sys.stderr.flush()
-
-    def bar(self, fraction: float) -> None:
-        """The flight's progress bar (``Simulation.run(progress=...)``).
-
-        Parameters
-        ----------
-        fraction : float
-            Done so far, 0 to 1.
-        """
-        n = int(round(30 * fraction))
-        sys.stderr.write(f"\rmjflap {self.command} [{'#' * n}{'.' * (30 - n)}] "
-                         f"{100 * fraction:5.1f} %")
-        if fraction >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def _fly_start(args: argparse.Namespace) -> bool:
