@@ -1,0 +1,312 @@
+"""``mjflap fly``: flight in MuJoCo, by default released from the periodic hover orbit.
+
+The orbit (:func:`mjflap.flight.orbit.periodic_trim`) comes from the on-disk
+cache (:mod:`mjflap.flight.cache`) after its first solve; ``--untrimmed`` flies
+the ``--kinematics`` preset from rest at the hover keyframe instead. Phases
+over ~2 s (first-use compile, trim, flight) report on stderr when it is a
+terminal or with ``--progress`` (:class:`Progress`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs, Progress
+from mjflap.errors import InputError, SimulationError
+
+__all__ = ["FlyHooks", "add_fly_parser", "cmd_fly"]
+
+
+@dataclass(frozen=True)
+class FlyHooks:
+    """What ``mjflap fly`` shares with the other commands (given by
+    :func:`mjflap.cli.build_parser`, so that this module does not import its package).
+
+    Parameters
+    ----------
+    log_arguments : callable
+        Adds ``--log`` and its options to a parser (:func:`mjflap.cli.add_log_arguments`).
+    flight_log : callable
+        ``flight_log(args, sim)``: context manager logging the flight
+        (:func:`mjflap.cli.flight_log`).
+    trim_model : callable
+        ``trim_model(args)``: (model or None, body geometry, coefficients) of
+        ``--model`` / ``--aero`` (:func:`mjflap.cli.trim_model`).
+    """
+
+    log_arguments: Callable
+    flight_log: Callable
+    trim_model: Callable
+
+
+def _fly_start(args: argparse.Namespace) -> bool:
+    """True: release from the periodic hover orbit (the default); False: the
+    untrimmed ``--kinematics`` from rest (``--untrimmed``, or implied, with a
+    note, by ``--fixed-body`` / ``--wind`` / ``--kinematics``)."""
+    if args.untrimmed and args.from_trim:
+        raise InputError("--from-trim and --untrimmed contradict each other; give one")
+    if args.untrimmed:
+        if args.perturb or args.perturb_plot:
+            raise InputError("--perturb and --perturb-plot perturb the periodic hover orbit; "
+                             "drop --untrimmed")
+        return False
+    if args.from_trim or args.perturb or args.perturb_plot:
+        return True
+    implied = [o for o, v in (("--fixed-body", args.fixed_body), ("--wind", any(args.wind)),
+                              ("--kinematics", args.kinematics is not None)) if v]
+    if implied:
+        print(f"mjflap fly: note: {' and '.join(implied)} given: flying the untrimmed "
+              f"kinematics from rest (the periodic hover orbit is for the free body in still "
+              f"air; add --untrimmed to say so and silence this note)", file=sys.stderr)
+        return False
+    return True
+
+
+def cmd_fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
+    """Free (or held) flight in MuJoCo with injected quasi-steady loads.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``mjflap fly`` command line.
+    hooks : FlyHooks
+        The flight log and the model/coefficients of ``--model`` / ``--aero``.
+
+    Returns
+    -------
+    int
+        0, or raises (:func:`mjflap.cli.checks.run_command` makes it one line).
+    """
+    from mjflap.sim.simulation import load_simulation
+
+    trimmed = _fly_start(args)
+    progress = Progress("fly", args.progress or (sys.stderr.isatty() and not args.no_progress))
+    orbit = cache = None
+    if trimmed:  # release from the periodic hover orbit (mjflap.flight.orbit)
+        orbit, sim, delta, cache = _trimmed_simulation(args, progress, hooks.trim_model)
+    else:
+        sim = progress.phase("building the simulation (the first run compiles kernels, "
+                             "~30 s)", lambda: load_simulation(
+                                 args.model, args.kinematics or "hawkmoth-hover", args.aero,
+                                 wind=tuple(args.wind), fixed_body=args.fixed_body))
+    # the rows stream through a bounded window unless --save keeps them all
+    # (mjflap.sim.trajectory.FlightSummary: running sums of what is reported)
+    from mjflap.sim.trajectory import FlightSummary
+
+    sim.keep_trajectory = bool(args.save)
+    _check_flight_size(args, sim)  # before --log creates its file
+    summary = FlightSummary(sim, orbit.steps_per_wingbeat if orbit is not None else None)
+    sim.add_observer(summary)
+    t0 = time.perf_counter()
+    progress.line(f"flying {args.wingbeats:g} wingbeats")
+    with hooks.flight_log(args, sim):  # --log (flight log block)
+        traj = sim.run(args.wingbeats, progress=progress.bar if progress.enabled else None)
+    wall = time.perf_counter() - t0
+    pos, vel = sim.body_state()
+    out = {
+        "wingbeats": args.wingbeats,
+        "start": "periodic hover orbit" if trimmed else "untrimmed kinematics from rest",
+        "steps": summary.steps,
+        "sim_time_s": float(sim.data.time),
+        "wall_time_s": wall,
+        "kinematics": sim.kinematics.name,
+        "coefficients": sim.coeffs.name,
+        "fixed_body": sim.fixed_body,
+        "wind_m_s": list(args.wind),
+        "tracking_rms_deg": float(np.degrees(summary.tracking_rms)),
+        "mean_aero_force_N": summary.mean_force.tolist(),
+        "mean_aero_power_W": summary.mean_power,
+        "final_body_position_m": pos.tolist(),
+        "final_body_velocity_m_s": vel.tolist(),
+    }
+    outputs = Outputs("fly")
+    if args.save:
+        outputs.write("--save", args.save, _trajectory_writer(traj), out, "trajectory",
+                      fallback=True)
+    if orbit is not None:
+        _report_from_trim(args, out, orbit, sim, summary, delta, outputs)
+        out["from_trim"]["cache"] = cache
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        _print_flight(args, out, orbit, wall, pos)
+    return outputs.finish()
+
+
+def _trajectory_writer(traj) -> Callable[[str], None]:
+    def write(path: str) -> None:
+        with open(path, "wb") as fh:  # a file object: numpy adds no ".npz" to the name
+            traj.save(fh)
+    return write
+
+
+def _print_flight(args: argparse.Namespace, out: dict, orbit, wall: float, pos) -> None:
+    f = out["mean_aero_force_N"]
+    print(f"{out['wingbeats']:g} wingbeats ({out['sim_time_s']:.4f} s simulated in "
+          f"{wall:.2f} s): mean aerodynamic force ({f[0] * 1e3:.3f}, {f[1] * 1e3:.3f}, "
+          f"{f[2] * 1e3:.3f}) mN, tracking RMS {out['tracking_rms_deg']:.3f} deg, body at "
+          f"{np.round(pos, 4).tolist()} m")
+    if orbit is not None:
+        fr = out["from_trim"]
+        dev = fr["deviation_norm_scaled_per_wingbeat"]
+        print(f"  from the periodic trim (f = {orbit.frequency:.6g} Hz): scaled deviation "
+              f"{dev[0]:.3g} -> {dev[-1]:.3g} over {len(dev) - 1} wingbeats, max drift "
+              f"{fr['max_position_drift_m']:.3g} m" + (f"; plot {out['perturb_plot']}"
+                                                       if "perturb_plot" in out else ""))
+        if fr["max_position_drift_m"] > 0.01:
+            print("  the open-loop hover orbit is unstable (Floquet multipliers: mjflap "
+                  "stability), so the body leaves it")
+    else:
+        print("  untrimmed kinematics from rest (the default, without --untrimmed, starts "
+              "from the periodic hover orbit)")
+
+
+def _trimmed_simulation(args: argparse.Namespace, progress: Progress, trim_model: Callable):
+    """(orbit, simulation on the orbit plus --perturb, perturbation vector, cache
+    status); the orbit comes from the on-disk cache (:mod:`mjflap.flight.cache`)."""
+    from mjflap.flight.body_state import free_root, parse_perturbation, perturbation_vector
+    from mjflap.flight.cache import cached_periodic_trim
+    from mjflap.flight.trim import trim
+    from mjflap.sim.model import DEFAULT_MODEL_PATH, load_model
+
+    if args.fixed_body:
+        raise InputError("--from-trim flies the free body; drop --fixed-body")
+    if any(args.wind):
+        raise InputError("--from-trim: the periodic trim is for still air; drop --wind")
+    if args.kinematics is not None:
+        raise InputError("--kinematics sets the untrimmed kinematics; the periodic hover "
+                         "orbit solves its own: add --untrimmed or drop --kinematics")
+    delta = parse_perturbation(args.perturb or "")
+    model, geometry, cs = trim_model(args)  # the averaged trim of the model's morphology
+    model = load_model() if model is None else model
+    free_root(model, "--from-trim")  # a model without the free joint: say so first
+    averaged = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
+                              lambda: trim(cs, geometry=geometry))
+    model_bytes = Path(args.model or DEFAULT_MODEL_PATH).read_bytes()
+    orbit, cache = progress.phase(
+        "periodic hover orbit (cached after the first solve, 4-14 s)",
+        lambda: cached_periodic_trim(cs, model, averaged, model_bytes,
+                                     use_cache=not args.no_cache))
+    progress.line(f"trim cache: {cache}")
+    if not orbit.converged:
+        raise SimulationError(f"--from-trim: periodic trim did not converge ({orbit.reason})")
+    return orbit, orbit.simulation(delta), perturbation_vector(delta), cache
+
+
+def _check_flight_size(args: argparse.Namespace, sim) -> None:
+    """Refuse up front a flight whose --save trajectory cannot fit in memory or
+    whose --log cannot fit on the disk (the streamed flight itself runs in
+    bounded memory)."""
+    import math
+    import shutil
+    from pathlib import Path
+
+    from mjflap.errors import InputError
+
+    if not (math.isfinite(args.wingbeats) and args.wingbeats > 0):
+        return  # Simulation.run says why
+    steps = round(args.wingbeats * sim.steps_per_wingbeat)
+    if args.save:
+        need = 2 * steps / sim.record_every * 8 * (sim.layout["act"].stop + 1)
+        avail = _available_memory()
+        if avail is not None and need > avail:
+            raise InputError(f"--save {args.save}: keeping {args.wingbeats:g} wingbeats "
+                             f"({steps} steps) needs ~{need / 2**30:.3g} GiB of memory, "
+                             f"{avail / 2**30:.3g} GiB available; fly fewer wingbeats or drop "
+                             "--save (a --log streams the flight in bounded memory)")
+    if getattr(args, "log", None) and args.log_every >= 1:
+        from mjflap.logs.channels import logged_bytes_per_step
+
+        folder = Path(args.log).resolve().parent
+        if folder.is_dir():
+            need = steps / args.log_every * logged_bytes_per_step(sim.model)
+            free = shutil.disk_usage(folder).free
+            if need > free:
+                raise InputError(f"--log {args.log}: {args.wingbeats:g} wingbeats need at "
+                                 f"least {need / 1e9:.3g} GB, {free / 1e9:.3g} GB free in "
+                                 f"{folder}; fly fewer wingbeats or raise --log-every")
+
+
+def _available_memory() -> int | None:
+    """MemAvailable [bytes] of /proc/meminfo (None where there is none)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def _report_from_trim(args, out: dict, orbit, sim, summary, delta, outputs) -> None:
+    from mjflap.flight import floquet
+    from mjflap.flight.body_state import perturbation_vector
+
+    flight = floquet.flight_of(orbit, *summary.wingbeat_states(sim), perturbation_vector(delta))
+    out["from_trim"] = {"periodic_trim": orbit.to_dict(), **flight.to_dict()}
+    if args.perturb_plot:
+        fl = floquet.floquet(orbit)
+        pred = fl.predict(flight.deviation[0], len(flight.states) - 1)
+        out["from_trim"]["floquet_predicted_norm_per_wingbeat"] = np.linalg.norm(
+            pred * flight.scale, axis=1).tolist()
+        out["from_trim"]["floquet_multipliers"] = [[float(m.real), float(m.imag)]
+                                                   for m in fl.multipliers]
+        title = f"perturbation {args.perturb or '(none)'} from the periodic hover orbit"
+        outputs.write("--perturb-plot", args.perturb_plot,
+                      lambda p: floquet.plot_perturbation(flight, fl, p, title), out,
+                      "perturb_plot")
+
+
+def add_fly_parser(sub, hooks: FlyHooks) -> None:
+    """The ``fly`` subparser.
+
+    Parameters
+    ----------
+    sub : argparse subparsers action
+        Where to add it.
+    hooks : FlyHooks
+        The shared log arguments, flight log and model loading.
+    """
+    y = sub.add_parser("fly", help="simulate flight in MuJoCo with quasi-steady wing loads "
+                       "(default: released from the periodic hover orbit)")
+    y.add_argument("--model", metavar="FILE", help="MJCF model file (default: the packaged "
+                   "hawkmoth)")
+    y.add_argument("--kinematics", choices=KINEMATICS_PRESETS, default=None,
+                   help="kinematics preset of an --untrimmed flight (default hawkmoth-hover; "
+                   "the periodic hover orbit solves its own)")
+    y.add_argument("--aero", default="bem", metavar="SET|FILE", help=AERO_HELP)
+    y.add_argument("--wingbeats", type=float, default=10.0, metavar="N",
+                   help="wingbeats to fly, > 0, fractional allowed (default 10)")
+    y.add_argument("--wind", type=float, nargs=3, default=[0.0, 0.0, 0.0],
+                   metavar=("U", "V", "W"), help="uniform wind, world frame [m/s] (implies "
+                   "--untrimmed)")
+    y.add_argument("--fixed-body", action="store_true", help="hold the body still (implies "
+                   "--untrimmed)")
+    y.add_argument("--save", metavar="PATH.npz", help="write the trajectory (.npz)")
+    y.add_argument("--progress", action="store_true", help="phases and a progress bar on "
+                   "stderr even when it is not a terminal")
+    y.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    y.add_argument("--from-trim", action="store_true", help="start from the periodic hover "
+                   "orbit found in MuJoCo (the default; kept for scripts)")
+    y.add_argument("--untrimmed", action="store_true", help="fly the --kinematics preset "
+                   "from rest at the hover keyframe instead of the periodic hover orbit")
+    y.add_argument("--no-cache", action="store_true", help="solve the periodic orbit afresh, "
+                   "neither reading nor writing the trim cache ($MJFLAP_CACHE_DIR, else "
+                   "$XDG_CACHE_HOME/mjflap or ~/.cache/mjflap)")
+    y.add_argument("--perturb", metavar="STATE=VALUE,...", help="body-state perturbation at "
+                   "release, e.g. u=0.01,q=0.5 (u w v m/s; q p r rad/s; theta phi rad)")
+    y.add_argument("--perturb-plot", metavar="OUT.png", help="deviation from the orbit per "
+                   "wingbeat against the Floquet prediction")
+    y.add_argument("--json", action="store_true", help="print the result as JSON")
+    hooks.log_arguments(y)  # --log FILE [--log-every N] (flight log block)
+    y.set_defaults(func=functools.partial(cmd_fly, hooks=hooks))
