@@ -15,6 +15,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from mjflap.cases.case import Case, WingRecord, eq21_angles
+from mjflap.cases.checks import check_plain
 from mjflap.core.kinematics import (
     angular_acceleration_wing,
     angular_velocity_wing,
@@ -298,13 +299,15 @@ def load_plain(path: str | Path) -> Case:
     wings = tuple(_plain_wing(side, column, csv_path, time, meta) for side in meta.sides)
     power = cols["power_W"] if "power_W" in cols else sum(w.power for w in wings)
     name = meta.raw.get("name", csv_path.stem)
-    return Case(name=str(name), time=time, wings=wings, density=meta.density,
+    case = Case(name=str(name), time=time, wings=wings, density=meta.density,
                 wing_length=meta.wing_length, mean_chord=meta.mean_chord,
                 frequency=meta.frequency, vertical=meta.vertical,
                 planform=_plain_planform(meta.raw, json_path, meta.wing_length,
                                          meta.mean_chord),
                 power=power, mirror=PLAIN_MIRROR.copy(),
                 source=f"plain format {csv_path} + {json_path.name}")
+    check_plain(case, cols, csv_path, json_path)  # contradictions (mjflap.cases.checks)
+    return case
 
 
 # --------------------------------------------------------------------------

@@ -74,6 +74,12 @@ from pathlib import Path
 import numpy as np
 
 from mjflap.cases.case import Case, WingRecord, eq21_angles
+from mjflap.cases.checks import (
+    check_logged_power,
+    check_outliers,
+    check_period,
+    check_same_stamps,
+)
 from mjflap.core.kinematics import PERMUTATION
 from mjflap.core.planforms import planform_for_wabbit
 from mjflap.core.wing import Planform, from_edges
@@ -269,11 +275,13 @@ def _parse_table(path: Path, columns: tuple[str, ...]) -> np.ndarray:
         missing = columns[data.shape[1]:]
         raise InputError(f"{path}: has {data.shape[1]} columns, missing column(s) "
                          f"{', '.join(map(repr, missing))}")
-    bad = ~np.isfinite(data[:, : len(columns)])
+    bad = ~np.isfinite(data)
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise InputError(f"{path}: column {columns[j]!r} has a non-finite value "
-                         f"({data[i, j]!r}) at data row {i + 1} (NaN/inf are not dropped)")
+        col = columns[j] if j < len(columns) else f"column {j + 1}"
+        raise InputError(f"{path}: column {col!r} has a non-finite value "
+                         f"({float(data[i, j])!r}) at data row {i + 1} (NaN/inf are not "
+                         "dropped)")
     return data
 
 
@@ -313,9 +321,9 @@ def remove_restart_overlaps(time: np.ndarray, path: Path | str = "<time>") -> np
         earlier = time[:i]
         if not np.any(np.abs(earlier - time[i]) <= tol):
             raise InputError(
-                f"{path}: column 'time' goes back from {time[i - 1]!r} to {time[i]!r} at data "
-                f"row {i + 1}, and {time[i]!r} is not a time logged before (not a restart "
-                "overlap)")
+                f"{path}: column 'time' goes back from {float(time[i - 1])!r} to "
+                f"{float(time[i])!r} at data row {i + 1}, and {float(time[i])!r} is not a time "
+                "logged before (not a restart overlap)")
     keep = np.zeros(time.size, bool)
     current = np.inf
     for i in range(time.size - 1, -1, -1):
@@ -508,6 +516,11 @@ def _read_tables(folder: Path, sides: list[str]) -> _Tables:
         tables[f"M{side}"] = (mp, _parse_table(mp, MOMENT_COLUMNS))
     for key, (path, data) in tables.items():
         tables[key] = (path, data[remove_restart_overlaps(data[:, 0], path)])
+    kin_time = tables["kin"][1][:, 0]
+    tol = 1e-3 * float(np.median(np.diff(kin_time)))  # remove_restart_overlaps' "same stamp"
+    for key, (path, data) in tables.items():
+        if key != "kin":
+            check_same_stamps(kin_time, str(kin_path), data[:, 0], str(path), tol)
     tables["kin"] = (kin_path, _drop_unset_final_rows(tables["kin"][1], sides, kin_path))
 
     common = tables["kin"][1][:, 0]
@@ -519,7 +532,27 @@ def _read_tables(folder: Path, sides: list[str]) -> _Tables:
                          f"(shortest file has {shortest}); they do not belong together")
     for key, (path, data) in tables.items():
         tables[key] = (path, data[np.searchsorted(data[:, 0], common)])
+    _check_table_outliers(tables, sides)
     return tables
+
+
+def _check_table_outliers(tables: _Tables, sides: list[str]) -> None:
+    """Isolated outliers (:func:`mjflap.cases.checks.check_outliers`) in the
+    columns a case uses: the flapping wings' angles, rot_rel and rot_dt, their
+    forces and moments, the total power (aligned rows)."""
+    letters = {s[0] for s in sides}
+    time = tables["kin"][1][:, 0]
+    layout = [("kin", KINEMATICS_COLUMNS), ("power", POWER_COLUMNS)]
+    layout += [(f"{kind}{s}", cols) for s in sides
+               for kind, cols in (("F", FORCE_COLUMNS), ("M", MOMENT_COLUMNS))]
+    for key, columns in layout:
+        path, data = tables[key]
+        for j, name in enumerate(columns):
+            parts = name.split("_")
+            if key == "kin" and (j < 8 or parts[2 if parts[0] == "rot" else 1] not in letters):
+                continue  # time, the body at rest (checked apart), a wing that is not flapping
+            if j > 0:
+                check_outliers(data[:, j], where=str(path), column=name, time=time)
 
 
 def _body_angles(kin: np.ndarray, kin_path: Path, run: _RunParams
@@ -628,7 +661,11 @@ def load_wabbit(folder: str | Path, *, name: str | None = None,
     ------
     InputError
         Naming the file, column or field, for missing, non-numeric,
-        non-finite or inconsistent input, a moving body or a tilted gravity.
+        non-finite or inconsistent input, a moving body or a tilted gravity;
+        and for inputs that contradict themselves (:mod:`mjflap.cases.checks`):
+        files covering different time spans or samples, an isolated outlier,
+        a wing motion that does not repeat after one time unit (WABBIT time
+        is in wingbeats), an ``aero_power`` that the moments contradict.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -641,6 +678,13 @@ def load_wabbit(folder: str | Path, *, name: str | None = None,
     frames = _RunFrames(m_body=m_body, eta=eta, base=base_frame(psi, beta, gamma, eta)[0],
                         mirror=_sagittal_mirror(m_body), air=-run.u_mean)
     wings = tuple(_wing_record(side, tables, frames) for side in run.sides)
+    for w in wings:  # WABBIT time is in wingbeats: the motion must repeat after 1
+        s = w.side[0]
+        check_period(kin[:, 0], w.rotation.reshape(len(kin), 9), 1.0,
+                     declared=f"{kin_path}: WABBIT's time unit (one wingbeat), i.e. frequency",
+                     data=f"{kin_path}: columns 'alpha_{s}', 'phi_{s}', 'theta_{s}'",
+                     time_source=f"{kin_path}: column 'time'")
+    _check_logged_power(tables, wings, run.sides)
     vertical, why = vertical_from_params(run.ini, run.path)
     if planform is None:
         planform, how = _run_planform(folder, run.ini)
@@ -651,6 +695,16 @@ def load_wabbit(folder: str | Path, *, name: str | None = None,
         mean_chord=planform.area / 1.0, frequency=1.0, vertical=vertical,
         planform=planform, power=tables["power"][1][:, 1], mirror=frames.mirror,
         source=f"WABBIT run {folder} (GPL-3.0, adaptive-cfd/QSM-insects); {how}; {why}")
+
+
+def _check_logged_power(tables: _Tables, wings: tuple[WingRecord, ...], sides: list[str]
+                        ) -> None:
+    """aero_power.t against sum(-M . omega) (WABBIT ``aero_power``)."""
+    path, data = tables["power"]
+    moments = ", ".join(tables[f"M{s}"][0].name for s in sides)
+    check_logged_power(data[:, 0], data[:, 1], sum(w.power for w in wings),
+                       logged=f"{path}: column 'aero_power'",
+                       source=f"{moments} and {tables['kin'][0].name} rot_rel")
 
 
 def vertical_from_params(ini: Ini, params: Path) -> tuple[np.ndarray, str]:

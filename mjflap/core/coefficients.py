@@ -396,7 +396,9 @@ class CoefficientSet:
         ------
         InputError
             Naming the missing or non-numeric field, a wrong ``format`` or a
-            newer ``version``.
+            newer ``version``, or a ``nondimensional`` entry that is missing,
+            not finite or disagrees with its SI coefficient divided by density
+            x shape integral (both values named).
         """
         def need(mapping: dict, key: str, where: str):
             if key not in mapping:
@@ -425,10 +427,12 @@ class CoefficientSet:
                             x_le=np.array(need(p, "x_le_m", "planform.")),
                             x_te=np.array(need(p, "x_te_m", "planform.")),
                             name=p.get("name", "wing"), source=p.get("source", ""))
-        return cls(name=d.get("name", Path(origin).stem), kind=need(d, "kind", ""),
-                   force=np.array(force), torque=np.array(torque),
-                   density=number(d, "density_kg_m3", ""), planform=planform,
-                   meta=d.get("meta", {}))
+        cs = cls(name=d.get("name", Path(origin).stem), kind=need(d, "kind", ""),
+                 force=np.array(force), torque=np.array(torque),
+                 density=number(d, "density_kg_m3", ""), planform=planform,
+                 meta=d.get("meta", {}))
+        _check_nondimensional(cs, d, origin)
+        return cs
 
     @classmethod
     def load(cls, path: str | Path) -> CoefficientSet:
@@ -457,6 +461,36 @@ class CoefficientSet:
         except json.JSONDecodeError as e:
             raise InputError(f"{path}: not valid JSON ({e})") from None
         return cls.from_dict(d, str(path))
+
+
+#: largest relative difference between a file's ``nondimensional`` block and
+#: the values recomputed from its SI coefficients, density and planform
+NONDIMENSIONAL_TOLERANCE = 1e-6
+
+
+def _check_nondimensional(cs: CoefficientSet, d: dict, origin: str) -> None:
+    """Refuse a coefficient document whose ``nondimensional`` block is missing,
+    not finite or disagrees with ``SI / (density * shape_scales(planform))``."""
+    block = d.get("nondimensional")
+    if not isinstance(block, dict):
+        raise InputError(f"{origin}: field 'nondimensional' is missing or not an object "
+                         f"(got {block!r}); it must hold the 27 coefficients divided by "
+                         "density x BEM shape integral")
+    recomputed = cs.nondimensional
+    scale = float(np.abs(recomputed).max())
+    for name, value in zip(FORCE_TERMS + TORQUE_TERMS, recomputed, strict=True):
+        group = "force_coefficients" if name in FORCE_TERMS else "torque_coefficients"
+        if name not in block:
+            raise InputError(f"{origin}: missing field nondimensional.{name!r}")
+        got = block[name]
+        if isinstance(got, bool) or not isinstance(got, (int, float)) or not math.isfinite(got):
+            raise InputError(f"{origin}: field nondimensional.{name!r} must be a finite "
+                             f"number, got {got!r}")
+        if abs(got - value) > NONDIMENSIONAL_TOLERANCE * max(abs(value), 1e-9 * scale):
+            raise InputError(
+                f"{origin}: field nondimensional.{name!r} = {got!r} disagrees with "
+                f"{group}.{name!r} / (density_kg_m3 x shape integral of the planform) = "
+                f"{float(value)!r} (relative tolerance {NONDIMENSIONAL_TOLERANCE:g})")
 
 
 def bem(planform: Planform, density: float, params: BEMParameters | None = None,
