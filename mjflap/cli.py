@@ -15,29 +15,83 @@ from mjflap.errors import MjflapError
 
 def _cases(specs: Sequence[str], skip_cycles: int):
     from mjflap.cases.fitting import prepare
-    from mjflap.cases.loading import load_case
+    from mjflap.cases.validation import resolve_case
 
-    return [prepare(load_case(s), skip_cycles=skip_cycles) for s in specs]
+    return [prepare(resolve_case(s), skip_cycles=skip_cycles) for s in specs]
+
+
+def _count(text: str, option: str, minimum: int) -> int:
+    """An integer option >= minimum, or a one-line InputError."""
+    from mjflap.errors import InputError
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError(f"{option} expects an integer, got {text!r}") from None
+    if value < minimum:
+        raise InputError(f"{option} must be >= {minimum}, got {value}")
+    return value
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from mjflap.cases import validation
+    from mjflap.errors import InputError
 
-    fit = _cases(args.fit, args.skip_cycles)
+    given = [o for o, v in (("--fit", args.fit), ("--leave-one-out", args.leave_one_out),
+                            ("--coeffs", args.coeffs)) if v]
+    if len(given) != 1:
+        raise InputError("validate needs exactly one of --fit, --leave-one-out, --coeffs, "
+                         f"got {', '.join(given) or 'none'}")
+    mode = given[0]
+    for option, value, allowed in (("--predict", args.predict, ("--fit", "--coeffs")),
+                                   ("--subsample", args.subsample, ("--fit",)),
+                                   ("--plot", args.plot, ("--fit",)),
+                                   ("--per-cycle", args.per_cycle, ("--leave-one-out",))):
+        if value and mode not in allowed:
+            raise InputError(f"{option} goes with {' or '.join(allowed)}, not {mode}")
+    if args.plot and not args.subsample:
+        raise InputError("--plot draws the --subsample histograms; give --subsample K1,K2,...")
+    skip = _count(args.skip_cycles, "--skip-cycles", 0)
+    trials = _count(args.trials, "--trials", 1)
+    sizes = None
     if args.subsample:
-        sizes = [int(k) for k in args.subsample.split(",")]
-        res = validation.subsample(fit, sizes, args.trials, seed=args.seed)
-        out = {"subsampling": res.quartiles(), "trials": args.trials, "seed": args.seed,
-               "cases": [p.name for p in fit], "bem": res.bem,
+        try:
+            sizes = [int(k) for k in args.subsample.split(",")]
+        except ValueError:
+            raise InputError("--subsample expects comma-separated integer subset sizes "
+                             f"K1,K2,..., got {args.subsample!r}") from None
+    if mode == "--coeffs":
+        out = _validate_coeffs(args, skip)
+    elif mode == "--leave-one-out":
+        units = _cases(args.leave_one_out, skip)
+        if args.per_cycle:
+            units = [c for p in units for c in p.split_cycles()]
+        out = validation.leave_one_out(units)
+        out["units"] = "wingbeat" if args.per_cycle else "case"
+    elif sizes is not None:
+        fit = _cases(args.fit, skip)
+        validation.check_unique_names(fit, "--fit")
+        res = validation.subsample(fit, sizes, trials, seed=args.seed)
+        out = {"mode": "subsample", "subsampling": res.quartiles(), "trials": trials,
+               "seed": args.seed, "cases": {p.name: validation.coverage(p) for p in fit},
+               "bem": res.bem,
                "quartiles": "q25, median, q75: 25th, 50th, 75th percentile over the trials "
                             "that could be fitted; rank_deficient_trials: subsets that could "
-                            "not identify the coefficients (left out)"}
+                            "not identify the coefficients (left out)",
+               "metrics": "force_error, power_error: eq 2.15a mean over the held-out cases "
+                          "of the absolute relative error of the cycle-mean vertical force / "
+                          "power; cycle_mean_force_pcc, cycle_mean_power_pcc: eq 2.15b PCC "
+                          "across the held-out cases of their cycle means (null below "
+                          f"{validation.MIN_PCC_CASES} held-out cases); the BEM's "
+                          "instantaneous_*_pcc: eq 2.15b of the time series, mean over cases"}
         if args.plot:
             validation.plot_subsampling(res, args.plot)
             out["plot"] = args.plot
     else:
-        predict = _cases(args.predict, args.skip_cycles) if args.predict else None
+        fit = _cases(args.fit, skip)
+        predict = _cases(args.predict, skip) if args.predict else None
         out = validation.validate(fit, predict)
+    out = validation.json_ready(out)
     if args.json:
         print(json.dumps(out, indent=1))
     else:
@@ -45,19 +99,59 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _validate_coeffs(args: argparse.Namespace, skip: int) -> dict:
+    """``--coeffs SET --predict CASES``: judge a set without refitting."""
+    from mjflap.cases import validation
+    from mjflap.core import coefficients
+    from mjflap.errors import InputError
+
+    if not args.predict:
+        raise InputError("--coeffs judges a set on cases: give --predict CASE ...")
+    if args.coeffs == "bem":
+        raise InputError("--coeffs bem: the BEM is judged beside every set already; give a "
+                         "CIQSM set (built-in name or file)")
+    cs = coefficients.load(args.coeffs)
+    out = validation.judge(cs, _cases(args.predict, skip))
+    out["ciqsm"]["coefficient_file"] = args.coeffs
+    return out
+
+
 def _print_validation(out: dict) -> None:
+    def num(v, fmt: str) -> str:
+        return "n/a" if v is None else format(v, fmt)
+
     if "subsampling" in out:
         for k, q in out["subsampling"].items():
-            print(f"K={k:>3}: " + "  ".join(
-                f"{m} median {v['median']:.4f} [{v['q25']:.4f}, {v['q75']:.4f}]"
-                for m, v in q.items() if isinstance(v, dict))
-                + f"  rank-deficient {q['rank_deficient_trials']} of {q['trials']} trials")
+            parts = [f"{m} median {v['median']:.4f} [{v['q25']:.4f}, {v['q75']:.4f}]"
+                     if isinstance(v, dict) and v["median"] is not None else f"{m} n/a"
+                     for m, v in q.items() if m.endswith(("error", "pcc"))]
+            print(f"K={k:>3}: " + "  ".join(parts)
+                  + f"  rank-deficient {q['rank_deficient_trials']} of {q['trials']} trials"
+                  + (f"  ({q['cycle_mean_pcc_note']})" if "cycle_mean_pcc_note" in q else ""))
         return
+    if out.get("mode") == "coeffs":
+        c = out["ciqsm"]
+        print(f"set {c['coefficient_set']} ({c['kind']}), fitted to: "
+              f"{', '.join(c['fit_cases']) or 'not recorded'}"
+              + (f"; NOT held out: {', '.join(c['judged_fit_cases'])}"
+                 if c["judged_fit_cases"] else ""))
+    if out.get("mode") == "leave-one-out":
+        for name, c in out["ciqsm"]["cases"].items():
+            if "error" in c:
+                print(f"held out {name}: {c['error']}")
+                continue
+            print(f"held out {name} ({c['cycles']:.3f} wingbeats, {c['samples']} samples): "
+                  f"force_error {c['force_error']:+7.2%}  power_error "
+                  f"{c['power_error']:+7.2%}  force_pcc {num(c['force_pcc'], '.4f')}  "
+                  f"power_pcc {num(c['power_pcc'], '.4f')}")
     for model in ("ciqsm", "bem"):
         s = out[model]
+        if s["force_error"] is None:
+            print(f"{model:6s} no case judged")
+            continue
         print(f"{model:6s} force_error {s['force_error']:7.2%}  power_error "
-              f"{s['power_error']:7.2%}  force_pcc {s['force_pcc']:.4f}  "
-              f"power_pcc {s['power_pcc']:.4f}")
+              f"{s['power_error']:7.2%}  force_pcc {num(s['force_pcc'], '.4f')}  "
+              f"power_pcc {num(s['power_pcc'], '.4f')}")
 
 
 def _hawkmoth_coefficients(spec: str):
@@ -561,17 +655,31 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjflap", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
-    v = sub.add_parser("validate", help="fit CIQSM on high-fidelity cases and judge it "
-                       "against them and the BEM (eq 2.15)")
-    v.add_argument("--fit", nargs="+", required=True, metavar="CASE",
-                   help="WABBIT folder, plain-format case or built-in name")
-    v.add_argument("--predict", nargs="+", metavar="CASE", help="cases to predict "
-                   "(default: judge the fit cases)")
-    v.add_argument("--skip-cycles", type=int, default=1,
+    v = sub.add_parser("validate", help="fit CIQSM on high-fidelity cases (or take a set) "
+                       "and judge it against them and the BEM (eq 2.15)",
+                       description="Modes: --fit CASES [--predict CASES] [--subsample K,..]; "
+                       "--leave-one-out CASES [--per-cycle]; --coeffs SET --predict CASES. "
+                       "CASE: a WABBIT run folder, a plain-format case (folder, .csv or "
+                       ".json) or a built-in name; a bare NAME is looked up in the current "
+                       "directory and among the built-in cases, and naming both is an "
+                       "error (write ./NAME or builtin:NAME).")
+    v.add_argument("--fit", nargs="+", metavar="CASE",
+                   help="fit the CIQSM on these cases (eq 2.9-2.13)")
+    v.add_argument("--predict", nargs="+", metavar="CASE", help="cases to judge (default "
+                   "with --fit: the fit cases; required with --coeffs)")
+    v.add_argument("--leave-one-out", nargs="+", metavar="CASE", help="for each case: fit "
+                   "on all the others, judge it")
+    v.add_argument("--per-cycle", action="store_true", help="with --leave-one-out: hold "
+                   "out single wingbeats (after --skip-cycles) instead of whole cases")
+    v.add_argument("--coeffs", metavar="SET", help="judge an existing coefficient set "
+                   "(built-in name or file) on --predict, without refitting")
+    v.add_argument("--skip-cycles", default="1", metavar="N",
                    help="leading (impulsive-start) wingbeats to drop (default 1)")
     v.add_argument("--subsample", metavar="K1,K2,...", help="fig 9 protocol: random subsets "
-                   "of K fit cases predict the rest")
-    v.add_argument("--trials", type=int, default=10000)
+                   "of K fit cases predict the rest (K in 1..n-1; a PCC across the held-out "
+                   "cases needs n-K >= 3)")
+    v.add_argument("--trials", default="10000", metavar="N",
+                   help="random subsets per K (default 10000)")
     v.add_argument("--seed", type=int, default=0)
     v.add_argument("--plot", help="histogram PNG for --subsample (fig 9)")
     v.add_argument("--json", action="store_true")

@@ -161,25 +161,31 @@ def _explicit(prepared, subset):
 
 def test_subsample_reproducible_and_matches_explicit_fits(noisy_prepared):
     prepared = noisy_prepared
-    a = subsample(prepared, [3, 4], 2000, seed=1)
-    b = subsample(prepared, [3, 4], 2000, seed=1)
-    c = subsample(prepared, [3, 4], 2000, seed=2)
-    for k in (3, 4):
+    a = subsample(prepared, [2, 3, 4], 2000, seed=1)
+    b = subsample(prepared, [2, 3, 4], 2000, seed=1)
+    c = subsample(prepared, [2, 3, 4], 2000, seed=2)
+    for k in (2, 3, 4):
         assert a.force_error[k].shape == (2000,)
         np.testing.assert_array_equal(a.force_error[k], b.force_error[k])
-        np.testing.assert_array_equal(a.power_pcc[k], b.power_pcc[k])
+        np.testing.assert_array_equal(a.cycle_mean_power_pcc[k], b.cycle_mean_power_pcc[k])
         assert not np.array_equal(a.force_error[k], c.force_error[k])
         # every trial equals the explicit lstsq fit + score_case of some subset,
         # and with 2000 draws every subset of 6 choose k occurs
         explicit = np.array([_explicit(prepared, s) for s in
                              itertools.combinations(range(6), k)])
-        got = np.stack([a.force_error[k], a.power_error[k], a.force_pcc[k]], 1)
-        dist = np.abs(got[:, None, :] - explicit[None]) / np.abs(explicit[None])
+        got = np.stack([a.force_error[k], a.power_error[k], a.cycle_mean_force_pcc[k]], 1)
+        metrics = 3 if 6 - k >= 3 else 2  # K = 4 of 6 holds out 2: no PCC across cases
+        if metrics == 2:
+            assert np.all(np.isnan(a.cycle_mean_force_pcc[k]))
+            assert np.all(np.isnan(a.cycle_mean_power_pcc[k]))
+        dist = (np.abs(got[:, None, :metrics] - explicit[None, :, :metrics])
+                / np.abs(explicit[None, :, :metrics]))
         best = dist.max(2).min(1)
         assert best.max() < 1e-8  # cached normal-matrix Cholesky = stable lstsq path
         hit = np.unique(dist.max(2).argmin(1))
         assert len(hit) == len(explicit)
-    assert set(a.bem) >= {"force_error", "power_error"}
+    assert set(a.bem) >= {"force_error", "power_error", "cycle_mean_force_pcc",
+                          "instantaneous_force_pcc"}
 
 
 def test_rank_deficiency_reports_true_rank():
@@ -249,8 +255,16 @@ def test_cli_validate_subsample_labelled(capsys):
                  "--json"]) == 0
     import json
 
-    row = json.loads(capsys.readouterr().out)["subsampling"]["1"]
-    assert set(row["power_pcc"]) == {"q25", "median", "q75"}
+    out = json.loads(capsys.readouterr().out)
+    row = out["subsampling"]["1"]
+    assert set(row["power_error"]) == {"q25", "median", "q75"}
     assert row["trials"] == 20 and row["rank_deficient_trials"] == 0
+    # K = 1 of 3 holds out 2 cases: no PCC across cases, and the reason is given
+    assert row["held_out_cases"] == 2
+    assert row["cycle_mean_force_pcc"] is None and row["cycle_mean_power_pcc"] is None
+    assert "needs at least 3" in row["cycle_mean_pcc_note"]
+    assert "force_pcc" not in row and "power_pcc" not in row  # the ambiguous keys are gone
+    assert set(out["cases"]) == set(fit_cases_)
+    assert all(c["cycles"] > 0.99 and c["samples"] > 1900 for c in out["cases"].values())
     assert main(["validate", "--fit", *fit_cases_, "--subsample", "1", "--trials", "20"]) == 0
     assert "rank-deficient 0 of 20 trials" in capsys.readouterr().out

@@ -13,6 +13,10 @@ Modules in data-path order:
 ``wabbit``
     Importer for tethered WABBIT (and FLUSI) run folders and the three bundled
     CFD cases (:func:`load_wabbit`, :func:`builtin_case`).
+``checks``
+    Inputs that contradict themselves are refused by both readers: declared
+    frequency vs the motion's period, time units, isolated outliers, files of
+    one case covering different time spans.
 ``loading``
     :func:`load_case` (built-in name, WABBIT folder or plain case) and
     :func:`synthetic_case`, a quasi-steady stand-in for tests and benchmarks.
@@ -23,8 +27,10 @@ Modules in data-path order:
 ``validation``
     Judging a model against the cases: eq 2.15a relative error of the cycle
     mean, eq 2.15b Pearson correlation (:func:`pcc`), per case
-    (:func:`score_case`) and for a fit (:func:`validate`); the fig 9 random
-    sub-sampling protocol (:func:`subsample`).
+    (:func:`score_case`) and for a fit (:func:`validate`), leave-one-out
+    (:func:`leave_one_out`), an existing set without refitting
+    (:func:`judge`); the fig 9 random sub-sampling protocol
+    (:func:`subsample`).
 """
 
 from mjflap._lazy import exports
@@ -62,6 +68,9 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "pcc": _VALIDATION,
     "score_case": _VALIDATION,
     "validate": _VALIDATION,
+    "leave_one_out": _VALIDATION,
+    "judge": _VALIDATION,
+    "resolve_case": _VALIDATION,
     "subsample": _VALIDATION,
     "plot_subsampling": _VALIDATION,
 })

@@ -15,7 +15,7 @@ data cannot identify.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -78,7 +78,13 @@ class PreparedCase:
     power_truth : ndarray, shape (n,)
         The case's total aerodynamic power [W].
     case : Case
-        The case after the skipped cycles.
+        The case after the skipped cycles (the high-fidelity samples the
+        uniform grid covers).
+    samples_per_cycle : int, optional
+        Uniform samples per wingbeat of :attr:`time`.
+    first_cycle : int, optional
+        The wingbeat of the original case (1-based) that :attr:`time` starts
+        in (``skip_cycles + 1``).
     """
 
     name: str
@@ -92,6 +98,86 @@ class PreparedCase:
     vertical_truth: np.ndarray
     power_truth: np.ndarray
     case: Case
+    samples_per_cycle: int = SAMPLES_PER_CYCLE
+    first_cycle: int = 1
+
+    @property
+    def cycles(self) -> float:
+        """Wingbeats the uniform grid covers (``len(time) / samples_per_cycle``)."""
+        return len(self.time) / self.samples_per_cycle
+
+    @property
+    def samples(self) -> int:
+        """High-fidelity samples in the window the uniform grid covers,
+        ``[time[0], time[0] + cycles / f)`` (before resampling)."""
+        n = len(self.time)
+        dt = 1.0 / (self.samples_per_cycle * self.case.frequency)
+        ct = self.case.time
+        return int(np.count_nonzero((ct >= self.time[0] - 1e-9 * dt)
+                                    & (ct < self.time[0] + (n - 1e-9) * dt)))
+
+    def window(self, start: int, stop: int, name: str | None = None) -> PreparedCase:
+        """The rows of some uniform samples.
+
+        Parameters
+        ----------
+        start : int
+            First uniform sample kept.
+        stop : int
+            One past the last one.
+        name : str or None, optional
+            Name of the result; default this case's.
+
+        Returns
+        -------
+        PreparedCase
+            Design and target rows, cycle-mean rows and truths of samples
+            ``start .. stop - 1`` (every wing); ``case`` holds the
+            high-fidelity samples in ``[time[start], time[start] + (stop -
+            start) dt)``.
+        """
+        n = len(self.time)
+        wings = self.force_design.shape[0] // (3 * n)
+        rows = np.concatenate([np.arange(3 * (w * n + start), 3 * (w * n + stop))
+                               for w in range(wings)])
+        dt = 1.0 / (self.samples_per_cycle * self.case.frequency)
+        t0 = self.time[start]
+        ct = self.case.time
+        keep = np.flatnonzero((ct >= t0 - 1e-9 * dt) & (ct < t0 + (stop - start - 1e-9) * dt))
+        cut = slice(start, stop)
+        return replace(
+            self, name=name or self.name, time=self.time[cut],
+            force_design=self.force_design[rows], force_target=self.force_target[rows],
+            torque_design=self.torque_design[rows], torque_target=self.torque_target[rows],
+            vertical=self.vertical[cut], power=self.power[cut],
+            vertical_truth=self.vertical_truth[cut], power_truth=self.power_truth[cut],
+            case=self.case.take(keep))
+
+    def split_cycles(self, min_fraction: float = 0.9) -> list[PreparedCase]:
+        """The case cut into its wingbeats.
+
+        Whole blocks of :attr:`samples_per_cycle` uniform samples from the
+        first kept sample on; a trailing part of at least ``min_fraction`` of
+        a wingbeat is kept as the last one (its ``cycles`` says how much),
+        a shorter one is dropped.
+
+        Parameters
+        ----------
+        min_fraction : float, optional
+            Shortest trailing part kept [wingbeats].
+
+        Returns
+        -------
+        list of PreparedCase
+            Named ``"<name>#<wingbeat>"``, the wingbeat numbered as in the
+            original case (1-based, skipped ones counted).
+        """
+        n, spc = len(self.time), self.samples_per_cycle
+        starts = list(range(0, n, spc))
+        if starts and n - starts[-1] < min_fraction * spc:
+            starts.pop()
+        return [self.window(a, min(a + spc, n), f"{self.name}#{self.first_cycle + k}")
+                for k, a in enumerate(starts)]
 
     @property
     def mean_vertical(self) -> np.ndarray:
@@ -228,7 +314,8 @@ def prepare(case: Case, *, skip_cycles: int = 0,
         force_design=f_all[:, :9] * scales[:9] / norm_f, force_target=f_all[:, 9] / norm_f,
         torque_design=t_all[:, :18] * scales[9:] / norm_t, torque_target=t_all[:, 18] / norm_t,
         vertical=sum(vs) * scales[:9], power=sum(ps) * scales[9:],
-        vertical_truth=sum(vert), power_truth=_interp(t, case.time, case.power), case=case)
+        vertical_truth=sum(vert), power_truth=_interp(t, case.time, case.power),
+        case=case, samples_per_cycle=samples_per_cycle, first_cycle=skip_cycles + 1)
 
 
 @dataclass(frozen=True)
