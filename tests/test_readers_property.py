@@ -9,7 +9,9 @@
 * Random corruptions of such a case's files (NaN/inf/huge values, truncated
   rows or files, wrong units, swapped or missing fields and columns, ragged
   rows, non-numeric text) end in :class:`~mjflap.errors.InputError` naming the
-  file -- never another exception type, never a silent result.
+  file -- never another exception type, never a silent result: the reader
+  refuses them, or (a record shorter than the declared wingbeat, which cannot
+  show a wrong frequency) the fit's :func:`~mjflap.cases.fitting.prepare` does.
 * The same for corrupted copies of the packaged WABBIT housefly run.
 
 Examples are derandomised (reproducible in CI) and few (the suite budget).
@@ -31,6 +33,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjflap.cases import synthetic_case
+from mjflap.cases.fitting import prepare
 from mjflap.cases.loading import load_case
 from mjflap.cases.plain import save_plain
 from mjflap.cases.wabbit import DATA_DIR, load_wabbit
@@ -200,7 +203,10 @@ def test_corrupted_plain_files_are_refused_naming_the_file(drawn, kind, seed):
         csv_path.write_text("\n".join([",".join(header)] + [",".join(x) for x in rows]) + "\n")
         json_path.write_text(json.dumps(meta) if text is None else text)
         with pytest.raises(InputError) as err:
-            load_case(json_path)
+            # a record shorter than one declared wingbeat cannot show a wrong frequency
+            # (e.g. frequency_hz swapped with wing_length_m on one wingbeat): the fit refuses
+            # what the reader had to accept, naming the files too
+            prepare(load_case(json_path), skip_cycles=0)
         assert "case.csv" in str(err.value) or "case.json" in str(err.value), str(err.value)
 
 

@@ -266,21 +266,19 @@ def check_period(time: np.ndarray, signal: np.ndarray, frequency: float, *,
     ------
     InputError
         If a wingbeat holds too few samples (:func:`check_sampling`), the
-        data cover less than half a declared wingbeat, the motion repeats
-        after a lag more than :data:`PERIOD_TOLERANCE` off ``1 / frequency``,
-        or it does not repeat after ``1 / frequency`` although the data cover
-        that lag. The message names both sources and both periods.
+        motion repeats after a lag more than :data:`PERIOD_TOLERANCE` off
+        ``1 / frequency``, or it does not repeat after ``1 / frequency``
+        although the data cover that lag. The message names both sources and
+        both periods. (Data shorter than one declared wingbeat that do not
+        repeat within it cannot contradict the frequency: ``"not checked"``;
+        :func:`mjflap.cases.fitting.prepare` refuses less than half a
+        wingbeat.)
     """
     time_source = time_source or data
     check_sampling(time, frequency, declared=declared, data=time_source)
     declared_period = 1.0 / frequency
     span = float(time[-1] - time[0])
     cycles = span * frequency
-    if cycles < 0.5:
-        raise InputError(
-            f"{declared} = {frequency:.6g} Hz (period {declared_period:.6g} s) and "
-            f"{time_source} covering {span:.6g} s give {cycles:.3g} wingbeats: at least half "
-            "a wingbeat is needed (frequency or time units wrong?)")
     found = dominant_period(time, signal)
     if found is not None:
         if abs(found / declared_period - 1.0) > PERIOD_TOLERANCE:

@@ -279,7 +279,9 @@ def prepare(case: Case, *, skip_cycles: int = 0,
     t = _uniform(case, samples_per_cycle)
     if len(t) < samples_per_cycle // 2:
         raise InputError(f"case {case.name!r}: less than half a wingbeat left after "
-                         f"skipping {skip_cycles} cycle(s)")
+                         f"skipping {skip_cycles} cycle(s): the samples cover "
+                         f"{case.cycles:.3g} wingbeat(s) at {case.frequency:.6g} Hz "
+                         f"({case.source})")
     weights = StripWeights.from_planform(case.planform)
     scales = case.density * shape_scales(case.planform)
     fs, ts, vs, ps, vert, tip = [], [], [], [], [], []
