@@ -447,13 +447,15 @@ def check_plain(case, columns: dict[str, np.ndarray], csv_path, json_path) -> No
     Raises
     ------
     InputError
-        For an isolated outlier in any column but ``time_s``
+        For an isolated outlier in a load, power or angle column (names
+        ending ``_N``, ``_Nm``, ``_W``, ``_rad``; orientation vectors,
+        quaternions and matrices are unit-bounded and checked by the reader)
         (:func:`check_outliers`), implausible time units
         (:func:`check_sampling`) or a ``frequency_hz`` that the wing motion
         contradicts (:func:`check_period`, every wing).
     """
     for name, values in columns.items():
-        if name != "time_s":
+        if name != "time_s" and name.endswith(("_N", "_Nm", "_W", "_rad")):
             check_outliers(values, where=str(csv_path), column=name, time=case.time,
                            first_row=2)
     for w in case.wings:
