@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from mjflap.cases.case import Case, WingRecord, eq21_angles
+from mjflap.cases.checks import check_plain
 from mjflap.cases.orientation import (
     ORIENTATION_FORMS,
     eq21_from_rotation,
@@ -447,12 +448,14 @@ def load_plain(path: str | Path) -> Case:
     power = loads["power_W"] if "power_W" in loads else sum(w.power for w in wings)
     name = meta.raw.get("name", csv_path.stem)
     form_note = ", ".join(f"{s} wing as {forms[s]}" for s in meta.sides)
-    return Case(name=str(name), time=time, wings=wings, density=meta.density,
+    case = Case(name=str(name), time=time, wings=wings, density=meta.density,
                 wing_length=meta.wing_length, mean_chord=meta.mean_chord,
                 frequency=meta.frequency, vertical=meta.vertical, planform=planform,
                 power=power, mirror=PLAIN_MIRROR.copy(),
                 source=f"plain format {csv_path} + {json_path.name} ({form_note}; {how.note})",
                 periodic=how.periodic, periodic_note=how.note)
+    check_plain(case, cols, csv_path, json_path)  # contradictions (mjflap.cases.checks)
+    return case
 
 
 # --------------------------------------------------------------------------
