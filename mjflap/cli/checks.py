@@ -154,6 +154,11 @@ def _option(dest: str) -> str:
 def _check_number(dest: str, value) -> None:
     lo, inclusive = NUMERIC_RANGES[dest]
     for v in (value if isinstance(value, list) else [value]):
+        if isinstance(v, str):  # an option its command parses itself (validate --trials)
+            try:
+                v = float(v)
+            except ValueError:
+                raise InputError(f"{_option(dest)} must be a number, got {v!r}") from None
         if isinstance(v, float) and not math.isfinite(v):
             raise InputError(f"{_option(dest)} must be a finite number, got {v!r}")
         if v < lo or (v == lo and not inclusive):
