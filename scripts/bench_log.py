@@ -90,7 +90,7 @@ def bench(args: argparse.Namespace, path: str) -> dict:
         sim.chunked = chunked
         log = None
         if kw is not None:
-            log = FlightLog(path, sim, **kw)
+            log = FlightLog(path, sim, overwrite=True, **kw)
             log.open()
         observe(sim, log)
         c0, t0 = time.process_time(), time.perf_counter()

@@ -96,27 +96,48 @@ def _fly_command(path: Path) -> list[str]:
 
 
 def test_sigkill_mid_flight_is_recovered(tmp_path):
+    """A killed writer leaves FILE.partial (never a half-written FILE), which
+    replay reads up to its last whole chunk and verifies bit for bit."""
     path = tmp_path / "killed.mcap"
+    partial = tmp_path / "killed.mcap.partial"
     proc = subprocess.Popen(_fly_command(path), stdout=subprocess.PIPE, cwd=ROOT)
     deadline = time.time() + 60
-    while time.time() < deadline and (not path.exists() or path.stat().st_size < 600_000):
+    while time.time() < deadline and (not partial.exists() or partial.stat().st_size < 600_000):
         time.sleep(0.005)  # until a few chunks are on disk
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL, "the flight ended before it was killed"
-    rec = replay.read_log(path)
+    assert not path.exists()  # the final name only ever holds a finished log
+    with pytest.raises(InputError, match="did not finish: replay .*killed.mcap.partial"):
+        replay.read_log(path)
+    rec = replay.read_log(partial)
     r = rec.report
     assert not r.complete and r.messages > 0 and r.chunks >= 1
+    assert not r.being_written  # the kernel dropped the dead writer's lock
+    # killed between two chunk writes (or, rarely, inside one: a short write)
+    (lost,) = r.lost
+    last = int(rec.times["/mjflap/state"][-1]) * 1e-9
+    assert lost.open_end and lost.messages is None
+    if "writer stopped" in lost.reason:
+        assert lost.start_s == last and not lost.exact
+    else:
+        assert "cut off inside the chunk" in lost.reason and lost.exact and lost.start_s > last
     counts = {t: len(v) for t, v in rec.tables.items()}
     assert len(set(counts.values())) == 1  # whole chunks: every channel equally long
     t = rec.column("/mjflap/state", "time")
     assert np.all(np.diff(t) > 0) and t[0] == 0.0
-    # what was recovered re-simulates bit for bit
+    # what was recovered re-simulates bit for bit, but the log is not whole
     v = replay.verify(rec)
-    assert v["identical"], v
-    out = subprocess.run([sys.executable, "-m", "mjflap.cli", "replay", str(path)],
+    assert v["identical"] and not v["ok"], v
+    out = subprocess.run([sys.executable, "-m", "mjflap.cli", "replay", str(partial)],
                          capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0 and "INCOMPLETE" in out.stdout and "Traceback" not in out.stderr
+    out = subprocess.run([sys.executable, "-m", "mjflap.cli", "replay", str(partial), "--verify",
+                          "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    v = json.loads(out.stdout)
+    assert v["identical"] and not v["complete_log"] and not v["ok"]
+    assert v["recovery"]["lost_spans"][0]["reason"] == lost.reason
 
 
 @pytest.mark.parametrize("cut", [0.999, 0.7, 0.3, 0.02])

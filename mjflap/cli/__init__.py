@@ -350,9 +350,13 @@ def _add_trim_parsers(sub) -> None:
 
 # --- flight log ---
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--log FILE [--log-every N]`` for every command that simulates."""
+    """``--log FILE [--log-every N] [--overwrite] ...`` for every command that simulates."""
     parser.add_argument("--log", metavar="FILE.mcap", help="write an MCAP flight log "
-                        "(replay with: mjflap replay FILE)")
+                        "(replay with: mjflap replay FILE); written as FILE.partial and "
+                        "renamed when the flight ends; an existing FILE is refused")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing "
+                        "--log FILE (once the new log is finished; a run that fails before "
+                        "logging anything leaves it untouched)")
     parser.add_argument("--log-every", type=int, default=1, metavar="N",
                         help="log every N-th step (default 1: every step)")
     parser.add_argument("--log-scene-rate", type=float, default=500.0, metavar="HZ",
@@ -365,22 +369,43 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
                         "goes undetected)")
 
 
+def check_log_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad ``--log*`` values and a ``--log`` file that must not be written.
+
+    Touches nothing; a command calls it before any computing (and
+    :func:`flight_log` again before it opens the file).
+    """
+    import math
+
+    from mjflap.errors import InputError
+    from mjflap.logs.partial import PartialFile
+
+    if not getattr(args, "log", None):
+        return
+    every = getattr(args, "log_every", 1)
+    if every < 1:
+        raise InputError(f"--log-every must be an integer >= 1, got {every!r}")
+    rate = getattr(args, "log_scene_rate", 500.0)
+    if not (math.isfinite(rate) and rate >= 0):
+        raise InputError(f"--log-scene-rate must be a finite rate >= 0 [Hz], got {rate!r}")
+    PartialFile(args.log, overwrite=getattr(args, "overwrite", False), option="--overwrite")
+
+
 def flight_log(args: argparse.Namespace, sim):
     """Context manager: a FlightLog observing ``sim`` when ``--log`` was given."""
     import contextlib
 
     if not getattr(args, "log", None):
         return contextlib.nullcontext(None)
-    from mjflap.errors import InputError
     from mjflap.logs import FlightLog
 
-    if args.log_every < 1:
-        raise InputError(f"--log-every must be >= 1, got {args.log_every!r}")
+    check_log_arguments(args)
     comp = getattr(args, "log_compression", "none")
     log = FlightLog(args.log, sim, decimation=args.log_every,
                     scene_rate=getattr(args, "log_scene_rate", 500.0),
                     compression="" if comp == "none" else comp,
-                    crc=not getattr(args, "log_no_crc", False))
+                    crc=not getattr(args, "log_no_crc", False),
+                    overwrite=getattr(args, "overwrite", False))
 
     @contextlib.contextmanager
     def attached():
@@ -394,9 +419,40 @@ def flight_log(args: argparse.Namespace, sim):
     return attached()
 
 
+def _replay_outputs(args: argparse.Namespace) -> None:
+    """Refuse replay outputs that cannot or must not be written, before reading."""
+    from pathlib import Path
+
+    from mjflap.errors import InputError
+
+    if args.frame_dt is not None and not (args.frame_dt > 0 and np.isfinite(args.frame_dt)):
+        raise InputError(f"--frame-dt must be a time > 0 [s], got {args.frame_dt!r}")
+    for name in ("fps", "width", "height"):
+        if getattr(args, name) < 1:
+            raise InputError(f"--{name} must be >= 1, got {getattr(args, name)!r}")
+    for opt, value in (("--export", args.export), ("--plot", args.plot),
+                       ("--video", args.video), ("--frames", args.frames)):
+        if not value:
+            continue
+        path = Path(value)
+        if not path.parent.is_dir():
+            raise InputError(f"{opt} {value!r}: the folder {str(path.parent)!r} does not exist")
+        if opt == "--frames":
+            if path.exists() and not path.is_dir():
+                raise InputError(f"--frames {value!r} is a file, not a folder")
+            if path.is_dir() and any(path.glob("frame_*.png")) and not args.overwrite:
+                raise InputError(f"--frames {value!r} holds frames already; give --overwrite "
+                                 "to replace them")
+        elif path.is_dir():
+            raise InputError(f"{opt} {value!r} is a folder; give a file name")
+        elif path.exists() and not args.overwrite:
+            raise InputError(f"{opt} {value!r} exists; give --overwrite to replace it")
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     import os
 
+    _replay_outputs(args)
     if (args.video or args.frames) and "MUJOCO_GL" not in os.environ \
             and "mujoco" not in sys.modules and not os.environ.get("DISPLAY"):
         os.environ["MUJOCO_GL"] = "egl"  # headless rendering (must precede import mujoco)
@@ -419,39 +475,57 @@ def cmd_replay(args: argparse.Namespace) -> int:
                                                                or args.video or args.frames)
                          else out, indent=1))
     else:
-        r = rec.report
-        state = "complete" if r.complete else f"INCOMPLETE: {r.stopped}"
-        print(f"{args.file}: {r.messages} messages in {r.chunks} chunks, {state}")
-        if not r.complete:
-            print(f"  recovered {r.bytes_read} of {r.size} bytes; lost {r.lost_bytes} bytes "
-                  "(at most the last unwritten chunk of the flight)")
-        if args.verify:
-            v = out["verify"]
-            print(f"  verify: {v['steps']} steps re-simulated, max qpos deviation "
-                  f"{v['max_qpos_deviation']:.3g}, identical: {v['identical']}")
-        for k in ("export", "plot", "render"):
-            if k in out:
-                print(f"  {k}: {out[k]}")
-    if args.verify and not out["verify"]["identical"]:
+        _print_replay(args, rec.report, out)
+    if args.verify and not out["verify"]["ok"]:
         return 1
     return 0
 
 
+def _print_replay(args: argparse.Namespace, r, out: dict) -> None:
+    state = "complete" if r.complete else "INCOMPLETE"
+    print(f"{args.file}: {r.messages} messages in {r.chunks} chunks, {state}")
+    if not r.complete:
+        lost = "an unknown number of" if r.lost_messages is None else str(r.lost_messages)
+        print(f"  recovered {r.bytes_read} of {r.size} bytes ({r.lost_bytes} damaged); "
+              f"{lost} messages lost")
+        for line in r.problems:
+            print(f"  - {line}")
+    if args.verify:
+        v = out["verify"]
+        print(f"  verify: {v['steps']} steps re-simulated, {v['compared_rows']} rows compared, "
+              f"max qpos deviation {v['max_qpos_deviation']:.3g}, identical: {v['identical']}")
+        for line in v["problems"]:
+            if line not in r.problems:
+                print(f"  - {line}")
+        if not v["ok"]:
+            print("  verify: FAILED (" + ("not bit-identical" if not v["identical"] else
+                                         "the log is damaged or incomplete") + ")")
+    for k in ("export", "plot", "render"):
+        if k in out:
+            print(f"  {k}: {out[k]}")
+
+
 def _add_replay_parser(sub) -> None:
     r = sub.add_parser("replay", help="read, verify, export, plot or render an MCAP flight log")
-    r.add_argument("file")
+    r.add_argument("file", help="the log (a killed flight's FILE.partial too): recovers "
+                   "every intact chunk and reports what was lost")
     r.add_argument("--verify", action="store_true", help="re-simulate from the log's "
-                   "attachments and compare (exit 1 unless bit-identical)")
-    r.add_argument("--export", metavar="OUT.csv|OUT.npz")
+                   "attachments and compare; exit 1 unless bit-identical and the log is "
+                   "whole (the report says what is damaged)")
+    r.add_argument("--export", metavar="OUT.csv|OUT.npz", help="the numeric channels as a "
+                   "table")
     r.add_argument("--plot", metavar="OUT.png", help="forces, power, body trajectory")
     r.add_argument("--video", metavar="OUT.mp4", help="headless MuJoCo rendering (ffmpeg)")
     r.add_argument("--frames", metavar="DIR", help="PNG frames")
     r.add_argument("--frame-dt", type=float, default=5e-4,
                    help="simulated seconds between frames (default 0.5 ms)")
-    r.add_argument("--fps", type=int, default=30)
-    r.add_argument("--width", type=int, default=640)
-    r.add_argument("--height", type=int, default=480)
-    r.add_argument("--json", action="store_true")
+    r.add_argument("--fps", type=int, default=30, help="video frames per second (default 30)")
+    r.add_argument("--width", type=int, default=640, help="image width [pixels]")
+    r.add_argument("--height", type=int, default=480, help="image height [pixels]")
+    r.add_argument("--overwrite", action="store_true", help="replace existing --export, "
+                   "--plot, --video files and --frames")
+    r.add_argument("--json", action="store_true", help="print JSON (with --verify alone: the "
+                   "verification, its recovery report included)")
     r.set_defaults(func=cmd_replay)
 # --- end flight log ---
 

@@ -16,6 +16,10 @@ The modules, in data-path order:
   (state at the start of each step, controls, the wings' eq 2.3 loads and
   their five terms) and hands about one wingbeat at a time to the encoder,
   in a background thread by default; crash-safe by whole chunks.
+  :mod:`~mjflap.logs.partial` -- the file is written as ``<name>.partial``
+  (created with ``O_EXCL``, held with ``flock``: a second writer is refused)
+  and renamed when finished; an existing file is replaced only with
+  ``overwrite`` (:class:`LogWriteError` when writing fails).
 * :mod:`~mjflap.logs.channels` -- the numeric channels (:class:`ChannelSpec`,
   ``ros2msg`` schemas of float64 fields, bit-exact ``cdr`` messages) and the
   row layout they are gathered from.
@@ -31,8 +35,13 @@ The modules, in data-path order:
 * :mod:`~mjflap.logs.metadata` -- :class:`FlightMetadata`: model XML and
   binary, kinematics (:func:`kinematics_to_dict`), coefficients, wind, flags,
   initial state, versions: what a replay needs to rebuild the run.
+* :mod:`~mjflap.logs.recovery` -- :func:`scan_mcap` reads the records one by
+  one with chunk and attachment CRC32s checked, skips damaged stretches
+  (chunk index, or resynchronising on record boundaries) and reports each
+  :class:`LostSpan` (time span [s], lost messages, reason).
 * :mod:`~mjflap.logs.replay` -- :func:`read_log` (recovers damaged files,
-  :class:`LogReport`), :func:`verify` (re-simulates bit for bit),
+  :class:`LogReport`), :func:`verify` (re-simulates bit for bit, checks
+  model.xml against model.mjb),
   :func:`export`, :func:`plot`, :func:`render` (with :mod:`~mjflap.logs.scene`)
   and :func:`summary`; ``mjflap replay`` on the command line.
 
@@ -45,6 +54,7 @@ from mjflap._lazy import exports
 __all__, __getattr__, __dir__ = exports(__name__, {
     # writing
     "FlightLog": "mjflap.logs.writer",
+    "LogWriteError": "mjflap.logs.partial",
     "DEFAULT_SCENE_RATE": "mjflap.logs.writer",
     "ChannelSpec": "mjflap.logs.channels",
     "numeric_channels": "mjflap.logs.channels",
@@ -63,6 +73,9 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "read_log": "mjflap.logs.replay",
     "FlightRecord": "mjflap.logs.replay",
     "LogReport": "mjflap.logs.replay",
+    "LostSpan": "mjflap.logs.recovery",
+    "scan_mcap": "mjflap.logs.recovery",
+    "check_model_attachments": "mjflap.logs.metadata",
     "verify": "mjflap.logs.replay",
     "rebuild_simulation": "mjflap.logs.replay",
     "export": "mjflap.logs.replay",

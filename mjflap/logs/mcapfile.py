@@ -1,4 +1,4 @@
-"""The records of an MCAP file around the compiled chunks.
+"""The records of an MCAP file: written around the compiled chunks, and read back.
 
 :class:`McapWriter` writes the magic, header, schemas, channels, attachments
 and metadata with the ``mcap`` library's record classes (:mod:`mcap.records`),
@@ -9,6 +9,12 @@ attachment / metadata indexes), the summary offsets and the footer (MCAP
 specification, https://mcap.dev/spec). The files are checked with the
 ``mcap`` library's readers and with the TypeScript ``@mcap/core`` reader
 (tests/js).
+
+Reading: :func:`read_chunk_header`, :func:`chunk_records` (decompressed, CRC32
+checked), :func:`chunk_messages`, :func:`read_summary` and
+:class:`RecordFields` parse single records and raise :class:`RecordError`
+with the reason in words; :mod:`mjflap.logs.recovery` walks a file with them
+and recovers what survives damage.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from __future__ import annotations
 import struct
 import time as _time
 import zlib
+from dataclasses import dataclass, field
 from typing import BinaryIO
 
 import numpy as np
@@ -44,8 +51,15 @@ try:  # zstandard comes with mcap (its dependency); fall back to no compression
     import zstandard
 except ImportError:  # pragma: no cover
     zstandard = None
+try:
+    import lz4.frame as lz4frame
+except ImportError:  # pragma: no cover
+    lz4frame = None
 
-__all__ = ["LIBRARY", "MAGIC", "PROFILE", "McapWriter"]
+__all__ = ["CHUNK_MIN", "FOOTER_SIZE", "LIBRARY", "MAGIC", "PROFILE", "RECORD_NAMES",
+           "ChunkHeader", "ChunkIndexEntry", "McapWriter", "RecordError", "RecordFields",
+           "SummaryRecords", "chunk_messages", "chunk_records", "read_channel",
+           "read_chunk_header", "read_message", "read_schema", "read_summary"]
 
 #: MCAP header profile of mjflap logs ("" would mean no profile; this names ours)
 PROFILE = "mjflap"
@@ -317,3 +331,429 @@ class McapWriter:
                                         summary_offset_start=offset_start, summary_crc=crc)))
         self._write(MAGIC)
         self.stream.flush()
+
+
+# --------------------------------------------------------------------------
+# Reading records back (used by mjflap.logs.recovery, which adds the damage
+# handling): every reader raises RecordError with a reason in words.
+# --------------------------------------------------------------------------
+
+(HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, ATTACHMENT,
+ ATTACHMENT_INDEX, STATISTICS, METADATA, METADATA_INDEX, SUMMARY_OFFSET, DATA_END) = range(1, 16)
+#: Record type names by opcode (MCAP specification), as the reports say them
+RECORD_NAMES = {HEADER: "header", FOOTER: "footer", SCHEMA: "schema", CHANNEL: "channel",
+                MESSAGE: "message", CHUNK: "chunk", MESSAGE_INDEX: "message index",
+                CHUNK_INDEX: "chunk index", ATTACHMENT: "attachment",
+                ATTACHMENT_INDEX: "attachment index", STATISTICS: "statistics",
+                METADATA: "metadata", METADATA_INDEX: "metadata index",
+                SUMMARY_OFFSET: "summary offset", DATA_END: "data end"}
+#: Bytes of the footer record (opcode, length, summary start, summary offset start, crc)
+FOOTER_SIZE = 1 + 8 + 20
+#: Bytes of a chunk record without compression name or records
+CHUNK_MIN = 49
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_MSG = struct.Struct("<BQHIQQ")  # message record header: 31 bytes
+_CHUNK_HEAD = struct.Struct("<BQQQQII")  # up to the compression name: 41 bytes
+
+
+class RecordError(Exception):
+    """A damaged record.
+
+    Parameters
+    ----------
+    reason : str
+        What is wrong, in words.
+    framing_ok : bool, optional
+        Whether the record's opcode and length can be trusted (so reading
+        can go on right after it).
+    """
+
+    def __init__(self, reason: str, framing_ok: bool = False) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.framing_ok = framing_ok
+
+
+class RecordFields:
+    """The fields of one record body ``buf[p:e]``, read in order.
+
+    Parameters
+    ----------
+    buf : bytes-like
+        The file (or a decompressed chunk).
+    p, e : int
+        Start and end of the body.
+    """
+
+    __slots__ = ("buf", "p", "e")
+
+    def __init__(self, buf, p: int, e: int) -> None:
+        self.buf, self.p, self.e = buf, p, e
+
+    def take(self, n: int) -> int:
+        """Advance by ``n`` bytes; returns where they start."""
+        p = self.p
+        if n < 0 or p + n > self.e:
+            raise RecordError("a field runs past the end of its record")
+        self.p = p + n
+        return p
+
+    def u16(self) -> int:
+        """uint16."""
+        return _U16.unpack_from(self.buf, self.take(2))[0]
+
+    def u32(self) -> int:
+        """uint32."""
+        return _U32.unpack_from(self.buf, self.take(4))[0]
+
+    def u64(self) -> int:
+        """uint64."""
+        return _U64.unpack_from(self.buf, self.take(8))[0]
+
+    def raw(self, n: int) -> bytes:
+        """``n`` bytes."""
+        p = self.take(n)
+        return bytes(self.buf[p:p + n])
+
+    def string(self) -> str:
+        """A uint32-prefixed UTF-8 string."""
+        try:
+            return self.raw(self.u32()).decode()
+        except UnicodeDecodeError:
+            raise RecordError("a text field is not UTF-8") from None
+
+    def string_map(self) -> dict[str, str]:
+        """A uint32-prefixed map of strings to strings."""
+        n = self.u32()
+        sub = RecordFields(self.buf, self.take(n), self.p)
+        out = {}
+        while sub.p < sub.e:
+            k = sub.string()
+            out[k] = sub.string()
+        return out
+
+    def id_map(self) -> dict[int, int]:
+        """A uint32-prefixed map of uint16 to uint64."""
+        n = self.u32()
+        if n % 10:
+            raise RecordError("a map of ids has a length that is not a multiple of its entries")
+        p = self.take(n)
+        return {_U16.unpack_from(self.buf, q)[0]: _U64.unpack_from(self.buf, q + 2)[0]
+                for q in range(p, p + n, 10)}
+
+    def done(self) -> None:
+        """Check that every byte of the body was read."""
+        if self.p != self.e:
+            raise RecordError(f"{self.e - self.p} bytes after its last field")
+
+
+@dataclass
+class ChunkHeader:
+    """The header of a chunk record (times [ns], sizes [bytes], offsets in the file).
+
+    Parameters
+    ----------
+    offset, end : int
+        Where the record starts and ends.
+    t_lo, t_hi : int
+        Its first and last message log time [ns], as the header says.
+    usize : int
+        Size of its records uncompressed.
+    crc : int
+        CRC32 of the records (0: not computed).
+    compression : str
+        "", "zstd" or "lz4".
+    rstart : int
+        Where its (compressed) records start.
+    """
+
+    offset: int
+    end: int
+    t_lo: int
+    t_hi: int
+    usize: int
+    crc: int
+    compression: str
+    rstart: int
+
+    def label(self) -> str:
+        """``"chunk at byte N (messages a-b s)"``."""
+        return (f"chunk at byte {self.offset} (messages {self.t_lo * 1e-9:.6f}-"
+                f"{self.t_hi * 1e-9:.6f} s)")
+
+
+@dataclass
+class ChunkIndexEntry:
+    """A chunk index record of the summary.
+
+    Parameters
+    ----------
+    t_lo, t_hi : int
+        First and last message log time of the chunk [ns].
+    offset, length : int
+        Where the chunk record starts, and its size [bytes].
+    msg_index : dict of int to int
+        Channel id -> offset of the chunk's message index record.
+    """
+
+    t_lo: int
+    t_hi: int
+    offset: int
+    length: int
+    msg_index: dict
+
+    @property
+    def end(self) -> int:
+        """Where the chunk record ends."""
+        return self.offset + self.length
+
+
+def read_chunk_header(buf, p: int, size: int, limit: int | None = None) -> ChunkHeader:
+    """The chunk header at byte ``p``, checked for consistency.
+
+    Parameters
+    ----------
+    buf : bytes-like
+        The file.
+    p : int
+        Where the chunk record starts.
+    size : int
+        File size.
+    limit : int or None, optional
+        Where the data section ends (None: the record may run past it, e.g.
+        to describe a cut-off chunk).
+
+    Returns
+    -------
+    ChunkHeader
+        The header.
+
+    Raises
+    ------
+    RecordError
+        Cut off, or lengths, compression name or times inconsistent.
+    """
+    if p + CHUNK_MIN > size:
+        raise RecordError("the chunk header is cut off")
+    _, n, t_lo, t_hi, usize, crc, clen = _CHUNK_HEAD.unpack_from(buf, p)
+    if clen > 16 or p + CHUNK_MIN + clen > size:
+        raise RecordError("the chunk header is inconsistent (compression name)")
+    try:
+        comp = bytes(buf[p + 41:p + 41 + clen]).decode()
+    except UnicodeDecodeError:
+        raise RecordError("the chunk header is inconsistent (compression name)") from None
+    rlen = _U64.unpack_from(buf, p + 41 + clen)[0]
+    if n != 40 + clen + rlen or t_lo > t_hi:
+        raise RecordError("the chunk header is inconsistent (lengths or times)")
+    if limit is not None and p + 9 + n > limit:
+        raise RecordError("the chunk runs past the end of the data")
+    return ChunkHeader(p, p + 9 + n, t_lo, t_hi, usize, crc, comp, p + 49 + clen)
+
+
+def chunk_records(buf, h: ChunkHeader):
+    """A chunk's records, decompressed and CRC checked.
+
+    Parameters
+    ----------
+    buf : bytes-like
+        The file.
+    h : ChunkHeader
+        The chunk's header.
+
+    Returns
+    -------
+    data : bytes-like
+        ``buf`` itself (uncompressed chunk) or the decompressed records.
+    start, stop : int
+        Where the records are in ``data``.
+
+    Raises
+    ------
+    RecordError
+        CRC32 mismatch, wrong size, data that does not decompress or an
+        unknown compression (``framing_ok``: the record can be skipped).
+    """
+    if h.compression == "":
+        a, b = h.rstart, h.end
+        if b - a != h.usize:
+            raise RecordError(f"its records are {b - a} bytes, its header says {h.usize}", True)
+        if h.crc and zlib.crc32(memoryview(buf)[a:b]) != h.crc:
+            raise RecordError("CRC32 mismatch: its records are corrupted", True)
+        return buf, a, b
+    raw = buf[h.rstart:h.end]
+    try:
+        if h.compression == "zstd" and zstandard is not None:
+            data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=h.usize)
+        elif h.compression == "lz4" and lz4frame is not None:
+            data = lz4frame.decompress(raw)
+        else:
+            raise RecordError(f"compression {h.compression!r} cannot be read here", True)
+    except RecordError:
+        raise
+    except Exception:  # noqa: BLE001 - any decompressor failure is corrupted data
+        raise RecordError(f"its {h.compression} data does not decompress (corrupted)",
+                          True) from None
+    if len(data) != h.usize:
+        raise RecordError(f"it decompresses to {len(data)} bytes, its header says {h.usize}",
+                          True)
+    if h.crc and zlib.crc32(data) != h.crc:
+        raise RecordError("CRC32 mismatch: its records are corrupted", True)
+    return data, 0, len(data)
+
+
+def read_message(data, p: int, e: int) -> tuple[int, int, int, bytes]:
+    """(channel id, sequence, log time [ns], payload) of the message record data[p:e].
+
+    Parameters
+    ----------
+    data : bytes-like
+        File or decompressed chunk.
+    p, e : int
+        Start and end of the record.
+
+    Returns
+    -------
+    tuple
+        Channel id, sequence number, log time [ns], payload bytes.
+    """
+    if e - p < 31:
+        raise RecordError("a message record is shorter than its header", True)
+    _, _, cid, seq, t, _ = _MSG.unpack_from(data, p)
+    return cid, seq, t, bytes(data[p + 31:e])
+
+
+def chunk_messages(data, p: int, n: int) -> tuple[list, list]:
+    """The records inside a chunk: messages and schema / channel records.
+
+    Parameters
+    ----------
+    data : bytes-like
+        File or decompressed chunk (:func:`chunk_records`).
+    p, n : int
+        Start and end of the records.
+
+    Returns
+    -------
+    messages : list of tuple
+        :func:`read_message` of each message record.
+    other : list of tuple
+        ``(opcode, data, start, end)`` of each schema or channel record.
+
+    Raises
+    ------
+    RecordError
+        A record cut off, or of a type chunks cannot hold.
+    """
+    msgs, other = [], []
+    u64 = _U64.unpack_from
+    while p < n:
+        if p + 9 > n:
+            raise RecordError("a record inside it is cut off", True)
+        op = data[p]
+        e = p + 9 + u64(data, p + 1)[0]
+        if e > n:
+            raise RecordError("a record inside it runs past its end", True)
+        if op == MESSAGE:
+            msgs.append(read_message(data, p, e))
+        elif op in (SCHEMA, CHANNEL):
+            other.append((op, data, p, e))
+        else:
+            raise RecordError(f"it holds a record of type 0x{op:02x}, which chunks cannot "
+                              "hold", True)
+        p = e
+    return msgs, other
+
+
+@dataclass
+class SummaryRecords:
+    """What the summary section holds (:func:`read_summary`).
+
+    Parameters
+    ----------
+    schemas : dict
+        Schema id -> ``(name, encoding, data)``.
+    channels : dict
+        Channel id -> ``(topic, message_encoding, schema_id, metadata)``.
+    messages, chunks : int or None
+        Message and chunk counts of the statistics record.
+    chunk_index : list of ChunkIndexEntry
+        By offset.
+    attachments, metadata : list of (int, int, str)
+        ``(offset, length, name)`` of every attachment / metadata record.
+    """
+
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+    messages: int | None = None
+    chunks: int | None = None
+    chunk_index: list = field(default_factory=list)
+    attachments: list = field(default_factory=list)
+    metadata: list = field(default_factory=list)
+
+
+def read_schema(r: RecordFields) -> tuple[int, tuple[str, str, bytes]]:
+    """(id, (name, encoding, data)) of a schema record body."""
+    sid, name, enc = r.u16(), r.string(), r.string()
+    return sid, (name, enc, r.raw(r.u32()))
+
+
+def read_channel(r: RecordFields) -> tuple[int, tuple[str, str, int, dict]]:
+    """(id, (topic, message_encoding, schema_id, metadata)) of a channel record body."""
+    cid, sid, topic, enc = r.u16(), r.u16(), r.string(), r.string()
+    return cid, (topic, enc, sid, r.string_map())
+
+
+def read_summary(buf, p: int, e: int) -> SummaryRecords:
+    """The records of the summary section ``buf[p:e]``.
+
+    Parameters
+    ----------
+    buf : bytes-like
+        The file.
+    p, e : int
+        Start of the summary and of the footer.
+
+    Returns
+    -------
+    SummaryRecords
+        Schemas, channels, statistics and the indexes.
+
+    Raises
+    ------
+    RecordError
+        A record is cut off or unreadable.
+    """
+    out = SummaryRecords()
+    while p < e:
+        if p + 9 > e:
+            raise RecordError("a record is cut off")
+        op, n = buf[p], _U64.unpack_from(buf, p + 1)[0]
+        q = p + 9 + n
+        if q > e:
+            raise RecordError(f"a {RECORD_NAMES.get(op, 'unknown')} record runs past the footer")
+        r = RecordFields(buf, p + 9, q)
+        if op == SCHEMA:
+            sid, sch = read_schema(r)
+            out.schemas[sid] = sch
+        elif op == CHANNEL:
+            cid, ch = read_channel(r)
+            out.channels[cid] = ch
+        elif op == STATISTICS:
+            out.messages = r.u64()
+            r.u16(), r.u32(), r.u32(), r.u32()
+            out.chunks = r.u32()
+        elif op == CHUNK_INDEX:
+            t_lo, t_hi, off, length = r.u64(), r.u64(), r.u64(), r.u64()
+            out.chunk_index.append(ChunkIndexEntry(t_lo, t_hi, off, length, r.id_map()))
+        elif op == ATTACHMENT_INDEX:
+            off, length = r.u64(), r.u64()
+            r.u64(), r.u64(), r.u64()
+            out.attachments.append((off, length, r.string()))
+        elif op == METADATA_INDEX:
+            off, length = r.u64(), r.u64()
+            out.metadata.append((off, length, r.string()))
+        p = q
+    out.chunk_index.sort(key=lambda c: c.offset)
+    return out

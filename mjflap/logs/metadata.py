@@ -27,7 +27,8 @@ from mjflap._version import __version__
 from mjflap.core.kinematics import FourierSeries, PeriodicSpline, WingKinematics
 from mjflap.errors import InputError
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "FlightMetadata", "kinematics_from_dict",
+__all__ = ["FORMAT", "FORMAT_VERSION", "MODEL_RTOL", "FlightMetadata",
+           "check_model_attachments", "compare_models", "kinematics_from_dict",
            "kinematics_to_dict", "logged_model", "model_binary", "model_from_binary",
            "versions"]
 
@@ -35,6 +36,10 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "FlightMetadata", "kinematics_from_dict",
 FORMAT = "mjflap-flightlog"
 #: ``format_version`` of that record (bump when the layout changes)
 FORMAT_VERSION = 1
+#: Relative tolerance of :func:`compare_models` for real arrays: MuJoCo writes
+#: XML numbers with 6 significant digits (the compiled model.mjb is exact); a
+#: model.xml recompiled from a log deviates by at most ~1e-6 (quaternions)
+MODEL_RTOL = 1e-5
 
 
 def _series_to_dict(s) -> dict:
@@ -434,21 +439,39 @@ class FlightMetadata:
         Raises
         ------
         InputError
-            ``model.xml`` or ``simulation.json`` is missing.
+            ``simulation.json`` or both models (``model.xml`` and
+            ``model.mjb``) are missing, or an attachment is not the JSON or
+            text it should be.
         """
-        if "simulation.json" not in attachments or "model.xml" not in attachments:
-            raise InputError("flight log lacks the model.xml / simulation.json attachments")
-        sim = json.loads(attachments["simulation.json"])
-        kin = json.loads(attachments["kinematics.json"]) if "kinematics.json" in attachments \
-            else None
-        coeffs = json.loads(attachments["coefficients.json"]) \
-            if "coefficients.json" in attachments else None
-        return cls(model_xml=attachments["model.xml"].decode(), timestep=sim["timestep"],
-                   model_mjb=attachments.get("model.mjb", b""),
-                   integrator=sim["integrator"], initial_state=sim["initial_state"],
-                   kinematics=kin, coefficients=coeffs, wind=tuple(sim["wind"]),
-                   fixed_body=sim["fixed_body"], simulation=sim.get("simulation", {}),
-                   versions=sim.get("versions", {}))
+        if "simulation.json" not in attachments or not (
+                "model.xml" in attachments or "model.mjb" in attachments):
+            missing = [n for n in ("model.xml", "simulation.json") if n not in attachments]
+            raise InputError(f"flight log lacks the {' and '.join(missing)} attachment"
+                             + ("s" if len(missing) > 1 else ""))
+
+        def parsed(name: str):
+            if name not in attachments:
+                return None
+            try:
+                return json.loads(attachments[name])
+            except (ValueError, UnicodeDecodeError) as e:
+                raise InputError(f"flight log attachment {name}: not valid JSON ({e})") from None
+
+        sim, kin, coeffs = (parsed(n) for n in ("simulation.json", "kinematics.json",
+                                                "coefficients.json"))
+        try:
+            xml = attachments.get("model.xml", b"").decode()
+            return cls(model_xml=xml, timestep=sim["timestep"],
+                       model_mjb=attachments.get("model.mjb", b""),
+                       integrator=sim["integrator"], initial_state=sim["initial_state"],
+                       kinematics=kin, coefficients=coeffs, wind=tuple(sim["wind"]),
+                       fixed_body=sim["fixed_body"], simulation=sim.get("simulation", {}),
+                       versions=sim.get("versions", {}))
+        except UnicodeDecodeError:
+            raise InputError("flight log attachment model.xml: not UTF-8 text") from None
+        except (KeyError, TypeError) as e:
+            raise InputError(f"flight log attachment simulation.json: missing or bad field "
+                             f"{e}") from None
 
 
 def logged_model(md: FlightMetadata) -> mujoco.MjModel:
@@ -478,3 +501,116 @@ def logged_model(md: FlightMetadata) -> mujoco.MjModel:
         return mujoco.MjModel.from_xml_string(md.model_xml)
     except ValueError as e:
         raise InputError(f"replay: the logged model.xml does not compile: {e}") from None
+
+
+def compare_models(a: mujoco.MjModel, b: mujoco.MjModel, rtol: float = MODEL_RTOL) -> list[str]:
+    """What differs between two compiled models: sizes, arrays and options.
+
+    Every size (``nq``, ``nbody``, ... : every integer attribute whose name
+    starts with ``n``), every array of :class:`mujoco.MjModel` (integers
+    exactly, reals within ``rtol`` of the array's largest magnitude, element
+    by element) and every number of ``opt`` is compared.
+
+    Parameters
+    ----------
+    a, b : mujoco.MjModel
+        The models, e.g. a log's model.xml compiled and its model.mjb loaded.
+    rtol : float, optional
+        Relative tolerance of real values (:data:`MODEL_RTOL`: the 6 digits of
+        MuJoCo's XML writer).
+
+    Returns
+    -------
+    list of str
+        One line per difference (empty: the same model), e.g.
+        ``"body_mass differs (max deviation 4.1e-06, 9.9 % of its scale)"``.
+    """
+    out = []
+    for name in sorted(dir(b)):
+        if name.startswith("_"):
+            continue
+        try:
+            x, y = getattr(a, name), getattr(b, name)
+        except Exception:  # noqa: BLE001 - attributes that cannot be read are not compared
+            continue
+        if isinstance(y, int) and not isinstance(y, bool) and name.startswith("n"):
+            if x != y:
+                out.append(f"{name} differs ({x} vs {y})")
+        elif isinstance(y, np.ndarray):
+            out += _array_difference(name, np.asarray(x), y, rtol)
+    for name in sorted(dir(b.opt)):
+        if name.startswith("_"):
+            continue
+        x, y = getattr(a.opt, name), getattr(b.opt, name)
+        if isinstance(y, (int, float, np.ndarray)):
+            out += _array_difference(f"opt.{name}", np.asarray(x), np.asarray(y), rtol)
+    return out
+
+
+def _array_difference(name: str, x: np.ndarray, y: np.ndarray, rtol: float) -> list[str]:
+    if x.shape != y.shape:
+        return [f"{name} differs in shape ({x.shape} vs {y.shape})"]
+    if x.dtype.kind not in "fc":
+        return [] if np.array_equal(x, y) else [f"{name} differs"]
+    if not x.size:
+        return []
+    both = np.isfinite(x) & np.isfinite(y)
+    if not np.array_equal(np.isfinite(x), np.isfinite(y)) or \
+            not np.array_equal(x[~both], y[~both]):
+        return [f"{name} differs (non-finite values)"]
+    d = np.abs(x[both] - y[both])
+    scale = float(np.max(np.abs(y[both]), initial=0.0))
+    tol = rtol * np.maximum(np.maximum(np.abs(x[both]), np.abs(y[both])), 1e-3 * scale)
+    if d.size and np.any(d > tol):
+        return [f"{name} differs (max deviation {d.max():.3g}, "
+                f"{100 * d.max() / (scale or 1.0):.3g} % of its scale)"]
+    return []
+
+
+def check_model_attachments(attachments: dict[str, bytes]) -> dict[str, str]:
+    """Check that a log's model.xml describes its model.mjb.
+
+    model.xml is compiled and model.mjb loaded; :func:`compare_models`
+    compares the two (sizes, every array, the options).
+
+    Parameters
+    ----------
+    attachments : dict of str to bytes
+        A log's attachments whose CRC32 checked
+        (:attr:`mjflap.logs.FlightRecord.attachments`).
+
+    Returns
+    -------
+    dict of str to str
+        ``model.xml`` (and ``model.mjb`` when it cannot be read) -> ``"ok"``
+        or what is wrong, in words: it does not compile, it is not UTF-8, it
+        describes another model (the first differences), or it is missing.
+    """
+    xml, mjb = attachments.get("model.xml"), attachments.get("model.mjb")
+    if xml is None:
+        return {"model.xml": "model.xml is missing"} if mjb is None else {}
+    try:
+        text = xml.decode()
+    except UnicodeDecodeError:
+        return {"model.xml": "model.xml is not UTF-8 text (corrupted)"}
+    if not text.strip():
+        return {"model.xml": "model.xml is empty (the model's XML was not available when "
+                             "the log was written)"}
+    try:
+        from_xml = mujoco.MjModel.from_xml_string(text)
+    except Exception as e:  # noqa: BLE001 - any compiler error is a broken attachment
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        return {"model.xml": f"model.xml does not compile ({first})"}
+    if mjb is None:
+        return {"model.xml": "ok"}
+    try:
+        binary = model_from_binary(mjb)
+    except Exception as e:  # noqa: BLE001 - another MuJoCo version or a damaged binary
+        return {"model.xml": "ok", "model.mjb": f"model.mjb cannot be loaded by this MuJoCo "
+                f"{mujoco.__version__} ({type(e).__name__}); not compared with model.xml"}
+    diff = compare_models(from_xml, binary)
+    if diff:
+        more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
+        return {"model.xml": "model.xml does not describe model.mjb: " + "; ".join(diff[:3])
+                + more}
+    return {"model.xml": "ok"}

@@ -5,17 +5,21 @@
     rec = read_log("flight.mcap")            # FlightRecord
     print(rec.report.complete, verify(rec)["identical"])
 
-:func:`read_log` scans the file record by record with the ``mcap`` library's
-:class:`mcap.stream_reader.StreamReader` (CRCs checked), so a log whose writer
-was killed (no data end, summary or footer) still yields every message up to its
-last complete chunk; the :class:`LogReport` says what was recovered and what
-was lost. A file that is not MCAP, truncated or corrupted raises
-:class:`mjflap.errors.InputError` with a one-line reason, never a traceback.
+:func:`read_log` reads the file record by record with every chunk and
+attachment CRC32 checked (:func:`mjflap.logs.recovery.scan_mcap`): a log whose
+writer was killed (no data end, summary or footer) still yields every whole
+chunk, and after damage in the middle (a flipped bit, a garbage span) every
+intact chunk after it is recovered too. The :class:`LogReport` names each lost
+time span [s], the number of lost messages and the reason in words. A file
+that is not MCAP raises :class:`mjflap.errors.InputError` with a one-line
+reason, never a traceback.
 
 :func:`verify` rebuilds the simulation from the log's own attachments
-(model XML, kinematics, coefficients, wind, flags), re-simulates and compares
-step by step with the logged states; :func:`export`, :func:`plot` and
-:func:`render` turn a log into tables, a figure and frames or an mp4.
+(model.mjb, or model.xml; kinematics, coefficients, wind, flags), checks that
+model.xml describes model.mjb, re-simulates and compares every recovered
+step bit for bit with the logged states; ``ok`` is False for a damaged or
+incomplete log. :func:`export`, :func:`plot` and :func:`render` turn a log
+into tables, a figure and frames or an mp4.
 """
 
 from __future__ import annotations
@@ -23,7 +27,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import struct
 import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,10 +39,13 @@ from mjflap.logs.mcapfile import PROFILE
 from mjflap.logs.metadata import (
     FORMAT,
     FlightMetadata,
+    check_model_attachments,
     kinematics_from_dict,
     logged_model,
     versions,
 )
+from mjflap.logs.partial import SUFFIX, being_written, partial_path
+from mjflap.logs.recovery import LostSpan, McapScan, scan_mcap
 from mjflap.logs.scene import render_model, write_png
 
 __all__ = ["FlightRecord", "LogReport", "export", "plot", "read_log", "rebuild_simulation",
@@ -57,20 +63,31 @@ class LogReport:
     size : int
         Its size [bytes].
     complete : bool, optional
-        Whether the footer (and so the summary) was read.
+        Whether the file is whole: footer and summary read, no damage.
     messages : int, optional
         Messages recovered.
     per_topic : dict of str to int, optional
         Messages recovered per topic.
     chunks : int, optional
-        Chunks read.
+        Chunks recovered.
     bytes_read : int, optional
-        Bytes up to the end of the last complete record (the whole size for
-        a complete file).
+        Bytes outside damaged regions (the whole size for an intact file,
+        also for one whose writer stopped after a whole chunk).
     stopped : str, optional
-        Where and why reading stopped ('' for a complete file).
+        Why the file is not complete, in words ('' for a complete file).
     expected_messages : int or None, optional
         Message count of the file's statistics record, when it was read.
+    lost : list of LostSpan, optional
+        Every lost stretch: time span [s], lost messages, reason
+        (:class:`mjflap.logs.recovery.LostSpan`).
+    problems : list of str, optional
+        Every damage found, in words (corrupted attachments, summary, lost
+        spans).
+    attachment_problems : dict of str to str, optional
+        Attachment name -> what is wrong with it (CRC32 mismatch, lost).
+    being_written : bool, optional
+        Whether a writer still holds the file (a ``.partial`` of a running
+        flight: what is on disk so far).
     """
 
     path: str
@@ -82,11 +99,21 @@ class LogReport:
     bytes_read: int = 0
     stopped: str = ""
     expected_messages: int | None = None
+    lost: list[LostSpan] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    attachment_problems: dict[str, str] = field(default_factory=dict)
+    being_written: bool = False
 
     @property
     def lost_bytes(self) -> int:
-        """Bytes after the last complete record (0 for a complete file)."""
+        """Bytes in damaged regions (0 for an intact file)."""
         return self.size - self.bytes_read
+
+    @property
+    def lost_messages(self) -> int | None:
+        """Messages lost in all :attr:`lost` spans (None: some count is unknown)."""
+        counts = [s.messages for s in self.lost]
+        return None if None in counts else sum(counts)
 
     def as_dict(self) -> dict:
         """The report, JSON-ready.
@@ -96,12 +123,19 @@ class LogReport:
         dict
             ``path``, ``size``, ``complete``, ``messages``, ``per_topic``,
             ``chunks``, ``bytes_recovered``, ``bytes_lost``, ``stopped``,
-            ``expected_messages``.
+            ``expected_messages``, ``lost_messages``, ``lost_spans``
+            (:meth:`LostSpan.as_dict` each: ``start_s``, ``end_s`` [s],
+            ``messages``, ``reason``, ...), ``problems``,
+            ``attachment_problems`` and ``being_written``.
         """
         return {"path": self.path, "size": self.size, "complete": self.complete,
                 "messages": self.messages, "per_topic": self.per_topic, "chunks": self.chunks,
                 "bytes_recovered": self.bytes_read, "bytes_lost": self.lost_bytes,
-                "stopped": self.stopped, "expected_messages": self.expected_messages}
+                "stopped": self.stopped, "expected_messages": self.expected_messages,
+                "lost_messages": self.lost_messages,
+                "lost_spans": [s.as_dict() for s in self.lost], "problems": self.problems,
+                "attachment_problems": self.attachment_problems,
+                "being_written": self.being_written}
 
 
 @dataclass
@@ -191,33 +225,39 @@ def _decode_cdr(payloads: list[bytes], fields, topic: str) -> np.ndarray:
 def read_log(path: str | os.PathLike) -> FlightRecord:
     """Read every message that can be recovered from an mjflap MCAP log.
 
-    The file is scanned record by record with CRCs checked, so a log whose
-    writer was killed still yields every message up to its last complete
-    chunk (:attr:`FlightRecord.report` says what was lost).
+    Every chunk and attachment CRC32 is checked; damaged stretches are
+    skipped and every intact chunk after them is recovered
+    (:func:`mjflap.logs.recovery.scan_mcap`). :attr:`FlightRecord.report`
+    names what was lost.
 
     Parameters
     ----------
     path : str or os.PathLike
-        The MCAP file.
+        The MCAP file (a ``.partial`` of a running or killed flight too).
 
     Returns
     -------
     FlightRecord
-        Tables, JSON messages, attachments, metadata and the report.
+        Tables, JSON messages, attachments (those whose CRC32 checks),
+        metadata and the report.
 
     Raises
     ------
     InputError
-        No such file, not a readable MCAP file, an unreadable schema or no
-        flight data at all (a one-line reason, never a traceback).
+        No such file (naming the ``.partial`` of an unfinished run when there
+        is one), not a readable MCAP file, an unreadable schema or no flight
+        data at all (a one-line reason, never a traceback).
     """
     path = Path(path)
     if not path.is_file():
+        part = partial_path(path)
+        if part.is_file() and not path.name.endswith(SUFFIX):
+            state = "is being written" if being_written(part) else "did not finish"
+            raise InputError(f"replay: no file at {str(path)!r}; its flight {state}: "
+                             f"replay {str(part)!r}")
         raise InputError(f"replay: no file at {str(path)!r}")
-    report = LogReport(path=str(path), size=path.stat().st_size)
-    found = _scan(path, report)
-    if not report.complete and not report.stopped:
-        report.stopped = "file ends without footer (writer did not finish)"
+    found = scan_mcap(path)
+    report = _report(path, found)
     tables, fields, times, jsons = _decode_channels(found, report)
     if not tables and not found.attachments:
         raise InputError(f"replay: {str(path)!r} holds no mjflap flight data "
@@ -227,106 +267,45 @@ def read_log(path: str | os.PathLike) -> FlightRecord:
                         attachments=found.attachments, metadata=found.metadata, report=report)
 
 
-@dataclass
-class _Records:
-    """What :func:`_scan` collected: schemas and channels by id, message
-    payloads and log times per channel id, attachments and metadata by name."""
-
-    schemas: dict = field(default_factory=dict)
-    channels: dict = field(default_factory=dict)
-    payloads: dict[int, list[bytes]] = field(default_factory=dict)
-    logtimes: dict[int, list[int]] = field(default_factory=dict)
-    attachments: dict[str, bytes] = field(default_factory=dict)
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-
-
-def _scan(path: Path, report: LogReport) -> _Records:
-    """Every record up to the first damage (CRCs checked); fills ``report``'s
-    chunks, bytes_read, complete, stopped and expected_messages."""
-    from mcap.exceptions import McapError
-    from mcap.records import (
-        Attachment,
-        Channel,
-        Chunk,
-        Footer,
-        Message,
-        Metadata,
-        Schema,
-        Statistics,
-    )
-    from mcap.stream_reader import StreamReader, breakup_chunk
-
-    size = report.size
-    found = _Records()
-    header_ok = footer = False
-    with open(path, "rb") as f:
-        reader = StreamReader(f, emit_chunks=True, validate_crcs=True,
-                              record_size_limit=max(size, 1 << 20))
-        try:
-            for rec in reader.records:
-                header_ok = True
-                if isinstance(rec, Chunk):
-                    inner = breakup_chunk(rec, validate_crc=True)
-                    report.chunks += 1
-                else:
-                    inner = [rec]
-                for r in inner:
-                    if isinstance(r, Message):
-                        found.payloads.setdefault(r.channel_id, []).append(r.data)
-                        found.logtimes.setdefault(r.channel_id, []).append(r.log_time)
-                    elif isinstance(r, Schema):
-                        found.schemas[r.id] = r
-                    elif isinstance(r, Channel):
-                        found.channels[r.id] = r
-                    elif isinstance(r, Attachment):
-                        found.attachments[r.name] = r.data
-                    elif isinstance(r, Metadata):
-                        found.metadata[r.name] = dict(r.metadata)
-                    elif isinstance(r, Statistics):
-                        report.expected_messages = r.message_count
-                    elif isinstance(r, Footer):
-                        footer = True
-                # the reader reads the file record by record: this is the end
-                # of the last complete one
-                report.bytes_read = f.tell()
-            report.complete = footer
-            report.bytes_read = size if report.complete else report.bytes_read
-        except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError,
-                UnicodeDecodeError, KeyError, IndexError) as e:
-            why = type(e).__name__ + (f": {e}" if str(e) else "")
-            if not header_ok:
-                raise InputError(f"replay: {str(path)!r} is not a readable MCAP file ({why})"
-                                 ) from None
-            report.stopped = (f"reading stopped at byte {report.bytes_read} of {size} "
-                              f"({why}); the rest is lost")
-        except Exception as e:  # noqa: BLE001 - any decoder failure is a damaged file
-            why = type(e).__name__ + (f": {e}" if str(e) else "")
-            if not header_ok:
-                raise InputError(f"replay: {str(path)!r} is not a readable MCAP file ({why})"
-                                 ) from None
-            report.stopped = f"reading stopped at byte {report.bytes_read} of {size} ({why})"
-    return found
+def _report(path: Path, found: McapScan) -> LogReport:
+    """The :class:`LogReport` of a scan."""
+    writing = being_written(path)
+    problems = list(found.problems)
+    if writing:
+        problems.insert(0, "the flight is still being written (a writer holds the file): "
+                        "this is what is on disk so far")
+    return LogReport(path=str(path), size=found.size, complete=found.complete and not writing,
+                     chunks=found.chunks, bytes_read=found.size - found.damaged_bytes,
+                     stopped="; ".join(problems), expected_messages=found.expected_messages,
+                     lost=found.lost, problems=problems,
+                     attachment_problems=dict(found.attachment_problems), being_written=writing)
 
 
-def _decode_channels(found: _Records, report: LogReport) -> tuple[dict, dict, dict, dict]:
+def _decode_channels(found: McapScan, report: LogReport) -> tuple[dict, dict, dict, dict]:
     """(tables, fields, times, json messages) per topic; counts into ``report``."""
     tables, fields, times, jsons = {}, {}, {}, {}
-    for cid, ch in found.channels.items():
+    for cid, (topic, encoding, sid, _) in found.channels.items():
         data = found.payloads.get(cid, [])
-        report.per_topic[ch.topic] = len(data)
+        report.per_topic[topic] = len(data)
         report.messages += len(data)
-        sch = found.schemas.get(ch.schema_id)
+        sch = found.schemas.get(sid)
         t = np.array(found.logtimes.get(cid, []), np.uint64)
-        if ch.message_encoding == "cdr" and sch is not None and sch.encoding == "ros2msg":
+        if encoding == "cdr" and sch is not None and sch[1] == "ros2msg":
             try:
-                flds = parse_ros2msg(sch.data.decode())
+                flds = parse_ros2msg(sch[2].decode())
             except (InputError, ValueError, UnicodeDecodeError) as e:
-                raise InputError(f"replay: channel {ch.topic}: unreadable schema ({e})") from None
-            fields[ch.topic] = flds
-            tables[ch.topic] = _decode_cdr(data, flds, ch.topic)
-            times[ch.topic] = t
+                raise InputError(f"replay: channel {topic}: unreadable schema ({e})") from None
+            fields[topic] = flds
+            tables[topic] = _decode_cdr(data, flds, topic)
+            times[topic] = t
         else:
-            jsons[ch.topic] = list(zip(t.tolist(), data, strict=True))
+            jsons[topic] = list(zip(t.tolist(), data, strict=True))
+    orphans = sum(len(v) for cid, v in found.payloads.items() if cid not in found.channels)
+    if orphans:
+        report.problems.append(f"{orphans} messages are on channels whose channel records "
+                               "are lost: not decoded")
+        report.stopped = "; ".join(report.problems)
+        report.complete = False
     return tables, fields, times, jsons
 
 
@@ -409,7 +388,10 @@ def _qacc_for_lag(qvel: np.ndarray, lag: np.ndarray, qacc: np.ndarray, dt: float
 
 
 def verify(rec: FlightRecord) -> dict:
-    """Re-simulate the logged flight and compare it with the log.
+    """Re-simulate the logged flight and compare it with the log; check the log is whole.
+
+    Every recovered row is compared with the re-simulated step at its own
+    time, so the rows after a lost stretch are checked too.
 
     Parameters
     ----------
@@ -422,9 +404,13 @@ def verify(rec: FlightRecord) -> dict:
         JSON-ready: ``messages`` (recovered), ``steps`` (re-simulated),
         ``compared_rows``, ``max_qpos_deviation``, ``max_qvel_deviation``,
         ``max_time_deviation`` [s], ``max_force_deviation`` [N] (world frame),
-        ``identical`` (qpos, qvel and forces bit-equal),
-        ``initial_state_reproduced_by_reset``, ``complete_log`` and
-        ``versions_differ`` (software that differs from the writer's).
+        ``identical`` (every recovered row's qpos, qvel and forces bit-equal),
+        ``initial_state_reproduced_by_reset``, ``complete_log``,
+        ``versions_differ`` (software that differs from the writer's),
+        ``attachments`` (name -> "ok" or what is wrong: CRC32, model.xml vs
+        model.mjb, :func:`mjflap.logs.metadata.check_model_attachments`),
+        ``problems`` (in words), ``recovery`` (:meth:`LogReport.as_dict`) and
+        ``ok``: identical, complete and no problem.
 
     Raises
     ------
@@ -440,26 +426,33 @@ def verify(rec: FlightRecord) -> dict:
     q_log = rec.column("/mjflap/state", "qpos")
     v_log = rec.column("/mjflap/state", "qvel")
     rows = len(t_log)
-    steps = (rows - 1) * dec + 1 if rows else 0
+    # the logged row of each recovered message (rows are dec steps apart)
+    t0 = float(rec.flight_metadata().initial_state.get("time", t_log[0] if rows else 0.0))
+    k = np.rint((t_log - t0) / (sim.model.opt.timestep * dec)).astype(np.int64) if rows \
+        else np.zeros(0, np.int64)
+    ordered = bool(rows == 0 or (k[0] >= 0 and np.all(np.diff(k) > 0)))
+    steps = int(k[-1]) * dec + 1 if rows and ordered else 0
     sim.advance(steps)  # from data.time (the logged initial time), compiled when it can
     traj = sim.trajectory()
-    q_sim = traj.qpos[::dec][:rows]
-    v_sim = traj.qvel[::dec][:rows]
-    f_sim = traj.force[::dec][:rows]
-    n = min(len(q_sim), rows)
-    dq = float(np.max(np.abs(q_sim[:n] - q_log[:n]))) if n else 0.0
-    dv = float(np.max(np.abs(v_sim[:n] - v_log[:n]))) if n else 0.0
+    k = k if ordered else np.zeros(0, np.int64)
+    k = k[k < len(traj.time[::dec])]
+    q_sim = traj.qpos[::dec][k]
+    v_sim = traj.qvel[::dec][k]
+    f_sim = traj.force[::dec][k]
+    n = len(k)
+    dq = float(np.max(np.abs(q_sim - q_log[:n]))) if n else 0.0
+    dv = float(np.max(np.abs(v_sim - v_log[:n]))) if n else 0.0
     out = {"messages": rec.report.messages, "steps": steps, "compared_rows": n,
            "max_qpos_deviation": dq, "max_qvel_deviation": dv}
-    identical = (n == rows and np.array_equal(q_sim[:n], q_log[:n])
-                 and np.array_equal(v_sim[:n], v_log[:n]))
-    out["max_time_deviation"] = float(np.max(np.abs(traj.time[::dec][:n] - t_log[:n]))) \
+    identical = (n == rows and np.array_equal(q_sim, q_log[:n])
+                 and np.array_equal(v_sim, v_log[:n]))
+    out["max_time_deviation"] = float(np.max(np.abs(traj.time[::dec][k] - t_log[:n]))) \
         if n else 0.0
     if "/mjflap/aero/right" in rec.tables:
         f_log = np.stack([rec.tables["/mjflap/aero/right"][:, 0:3],
                           rec.tables["/mjflap/aero/left"][:, 0:3]], 1)[:n]
-        out["max_force_deviation"] = float(np.max(np.abs(f_sim[:n] - f_log))) if n else 0.0
-        identical = identical and np.array_equal(f_sim[:n], f_log)
+        out["max_force_deviation"] = float(np.max(np.abs(f_sim - f_log))) if n else 0.0
+        identical = identical and np.array_equal(f_sim, f_log)
     out["identical"] = bool(identical)
     out["initial_state_reproduced_by_reset"] = bool(exact)
     out["complete_log"] = rec.report.complete
@@ -468,6 +461,16 @@ def verify(rec: FlightRecord) -> dict:
         here = versions()
         out["versions_differ"] = {k: [v, here.get(k)] for k, v in logged.items()
                                   if k in ("mjflap", "mujoco", "numpy") and here.get(k) != v}
+    checks = {**check_model_attachments(rec.attachments), **rec.report.attachment_problems}
+    out["attachments"] = checks
+    problems = list(rec.report.problems)
+    problems += [why for name, why in checks.items()
+                 if why != "ok" and why not in problems]
+    if not ordered:
+        problems.append("the logged times are not increasing: rows cannot be matched to steps")
+    out["problems"] = problems
+    out["recovery"] = rec.report.as_dict()
+    out["ok"] = bool(identical and rec.report.complete and not problems)
     return out
 
 

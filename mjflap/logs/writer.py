@@ -44,14 +44,25 @@ ends the simulation's chunk exactly where a log chunk is full; partial chunks
 are copied) and the encoder encodes them (same bytes as the per-step
 :meth:`FlightLog.on_step` route, tested).
 
+No log is clobbered or shared (:mod:`mjflap.logs.partial`): the file is
+written as ``<path>.partial`` (created with ``O_EXCL``, held with an exclusive
+``flock``) and renamed to ``path`` when it is finished; an existing ``path``
+is refused unless ``overwrite=True``, and a second writer of the same name is
+refused with a message.
+
 Crash safety: the per-step data is buffered for ``chunk_steps`` steps (about one
 wingbeat), then written as one chunk and flushed to the operating system. With
 ``background=False`` that happens before the next chunk is simulated, so a
 killed process loses at most the chunk being simulated; with the default
 background writer the main thread hands chunk i to the worker only once chunk
 i-1 is on disk, so at most the chunk being written and the one being
-simulated are lost. Leaving the ``with`` block by an exception still writes
-the summary and footer.
+simulated are lost. A killed run leaves ``<path>.partial``, which
+``mjflap replay`` reads up to its last whole chunk. Leaving the ``with`` block
+by an exception still writes the summary and footer and renames the file
+(what was computed is kept), unless nothing was logged yet: then the
+``.partial`` is deleted and an existing ``path`` stays byte for byte as it
+was. When writing fails (disk full), :class:`~mjflap.logs.partial.LogWriteError`
+says so and the ``.partial`` is kept.
 """
 
 from __future__ import annotations
@@ -59,7 +70,6 @@ from __future__ import annotations
 import json
 import math
 import os
-from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -89,6 +99,7 @@ from mjflap.logs.foxglove import (
 )
 from mjflap.logs.mcapfile import McapWriter
 from mjflap.logs.metadata import FlightMetadata
+from mjflap.logs.partial import LogWriteError, PartialFile
 from mjflap.sim.model import (
     FEEDFORWARD_ACTUATORS,
     POSITION_ACTUATORS,
@@ -117,7 +128,7 @@ class FlightLog:
     Parameters
     ----------
     path : str or os.PathLike
-        Output file (overwritten).
+        Output file; written as ``<path>.partial`` and renamed when finished.
     source : Simulation or FlightMetadata
         A simulation (model, kinematics, coefficients, wind, flags and state
         are read off it, :meth:`FlightMetadata.from_simulation`), or the
@@ -141,9 +152,16 @@ class FlightLog:
         Encode and write chunks in a worker thread.
     model : mujoco.MjModel or None, optional
         The model, needed when ``source`` is a :class:`FlightMetadata`.
+    overwrite : bool, optional
+        Replace an existing ``path`` (when the new log is finished; default:
+        refuse it).
 
     Attributes
     ----------
+    path : Path
+        The final file name.
+    partial_path : Path
+        Where the log is while it is written (and a killed run's log).
     metadata : FlightMetadata
         What the log records besides the channels.
     specs : tuple of ChannelSpec
@@ -158,21 +176,28 @@ class FlightLog:
     Raises
     ------
     InputError
-        A bad ``decimation``, ``scene_rate`` or ``compression``, or a
-        :class:`FlightMetadata` source without ``model``.
+        A bad ``decimation``, ``scene_rate`` or ``compression``, a
+        :class:`FlightMetadata` source without ``model``, or a ``path`` that
+        is refused (:meth:`mjflap.logs.partial.PartialFile.check`: it exists
+        without ``overwrite``, it is being written by another process, a
+        stopped run's ``.partial`` is in the way, or its folder is missing).
     """
 
     def __init__(self, path: str | os.PathLike, source: Any, *, decimation: int = 1,
                  chunk_steps: int | None = None, scene_rate: float = DEFAULT_SCENE_RATE,
                  force_scale: float = 2.0, compression: str = "", crc: bool = True,
-                 background: bool = True, model: mujoco.MjModel | None = None) -> None:
+                 background: bool = True, model: mujoco.MjModel | None = None,
+                 overwrite: bool = False) -> None:
         if isinstance(decimation, bool) or int(decimation) != decimation or decimation < 1:
             raise InputError(f"FlightLog: decimation must be an integer >= 1, got {decimation!r}")
         if not (scene_rate >= 0):
             raise InputError(f"FlightLog: scene_rate must be >= 0 [Hz], got {scene_rate!r}")
         if compression not in ("", "zstd"):
             raise InputError(f"FlightLog: compression must be '' or 'zstd', got {compression!r}")
-        self.path = Path(path)
+        self._target = PartialFile(path, overwrite=overwrite)  # refuses the name now
+        self.path = self._target.path
+        self.partial_path = self._target.partial
+        self._failed = False
         layout = None
         if isinstance(source, FlightMetadata):
             if model is None:
@@ -284,19 +309,47 @@ class FlightLog:
         self.open()
         return self
 
-    def __exit__(self, *exc) -> None:
-        """Close the file (:meth:`close`), also when leaving by an exception."""
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        """Close the file (:meth:`close`), also when leaving by an exception.
+
+        Leaving by an exception before any step was logged deletes the
+        ``.partial`` instead (an existing ``path`` stays as it was).
+
+        Parameters
+        ----------
+        exc_type, exc, tb
+            The exception leaving the ``with`` block (None when none).
+        """
+        self._close(discard_empty=exc_type is not None)
 
     def open(self) -> None:
         """Create the file: header, metadata, attachments, schemas, channels.
 
-        Idempotent; :meth:`__enter__` calls it. With ``background`` the
-        worker thread starts here.
+        Idempotent; :meth:`__enter__` calls it. The file is ``partial_path``
+        (created exclusively and locked) until :meth:`close`. With
+        ``background`` the worker thread starts here.
+
+        Raises
+        ------
+        InputError
+            The name is refused (another writer, an existing file without
+            ``overwrite``, ...).
+        LogWriteError
+            Writing the file's first records failed (nothing is kept).
         """
         if self._writer is not None:
             return
-        self._file = open(self.path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        self._file = self._target.open()
+        try:
+            self._start()
+        except OSError as e:
+            self._file = None
+            self._target.discard()
+            raise LogWriteError(f"flight log {str(self.path)!r}: writing failed "
+                                f"({e.strerror or e}); nothing was written") from e
+
+    def _start(self) -> None:
+        """The records before the first chunk; the worker thread."""
         w = self._writer = McapWriter(self._file, compression=self.compression, crc=self.crc)
         w.start()
         md = self.metadata
@@ -345,7 +398,7 @@ class FlightLog:
             try:
                 if item is None:
                     return
-                if self._error is None:
+                if self._error is None and not self._failed:
                     self._write_block(*item)
             except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
                 self._error = e
@@ -355,43 +408,76 @@ class FlightLog:
     def _raise_worker_error(self) -> None:
         if self._error is not None:
             err, self._error = self._error, None
-            raise OSError(f"flight log {str(self.path)!r}: writing failed: {err}") from err
+            raise self._write_error(err) from err
+
+    def _write_error(self, err: BaseException) -> LogWriteError:
+        """The error of a failed chunk write; the log is kept as ``.partial``."""
+        self._failed = True
+        why = (getattr(err, "strerror", None) or str(err) or type(err).__name__)
+        return LogWriteError(f"flight log {str(self.path)!r}: writing failed ({why}); what "
+                             f"was written is kept in {str(self.partial_path)!r} "
+                             "(mjflap replay recovers it)")
 
     def close(self) -> None:
-        """Write what is buffered, the summary and the footer; close the file.
+        """Write what is buffered, the summary and the footer; rename the file to ``path``.
 
         Idempotent; :meth:`__exit__` calls it. Waits for the worker thread.
+        After a failed write the file stays ``partial_path`` (recoverable).
 
         Raises
         ------
-        OSError
-            Writing a chunk failed (in the worker thread).
+        LogWriteError
+            Writing failed (also in the worker thread).
+        InputError
+            Without ``overwrite``, a file appeared at ``path`` meanwhile (the
+            log is kept as ``partial_path``).
         """
+        self._close(discard_empty=False)
+
+    def _close(self, discard_empty: bool) -> None:
         if self._writer is None or self._file is None:
             return
+        error: BaseException | None = None
         try:
             self.flush()
-        finally:
+        except BaseException as e:  # noqa: BLE001 - re-raised below, after the file is safe
+            error = e
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+            self._queue = None
+        if self._error is not None:
+            err, self._error = self._error, None
+            failure = self._write_error(err)
+            if error is None:
+                failure.__cause__ = err
+                error = failure
+        self._file = None
+        if discard_empty and self.steps_logged == 0 and not self._failed:
+            self._target.discard()  # nothing computed: leave everything as it was
+        elif self._failed:
+            self._target.abandon()
+        else:
             try:
-                if self._thread is not None:
-                    self._queue.put(None)
-                    self._thread.join()
-                    self._thread = None
-                    self._queue = None
-                self._raise_worker_error()
-            finally:
-                try:
-                    if self._fox[0]:  # the Foxglove stream stopped at a non-finite value
-                        self._writer.add_metadata("foxglove_stream", {
-                            "stopped_at_ns": str(int(self._fox[1])),
-                            "reason": "a /tf or /scene/forces frame held a non-finite number "
-                                      "(the official schemas allow finite numbers only); no "
-                                      "Foxglove message from this time on, the numeric "
-                                      "channels hold every value"})
-                    self._writer.finish()
-                finally:
-                    self._file.close()
-                    self._file = None
+                if self._fox[0]:  # the Foxglove stream stopped at a non-finite value
+                    self._writer.add_metadata("foxglove_stream", {
+                        "stopped_at_ns": str(int(self._fox[1])),
+                        "reason": "a /tf or /scene/forces frame held a non-finite number "
+                                  "(the official schemas allow finite numbers only); no "
+                                  "Foxglove message from this time on, the numeric "
+                                  "channels hold every value"})
+                self._writer.finish()
+                self._target.publish()
+            except OSError as e:
+                self._target.abandon()
+                if error is None:
+                    error = self._write_error(e)
+                    error.__cause__ = e
+            except InputError as e:  # path appeared meanwhile: kept as .partial
+                error = error or e
+        if error is not None:
+            raise error
 
     @property
     def bytes_written(self) -> int:
@@ -613,12 +699,19 @@ class FlightLog:
         self.steps_logged += len(rows)
         gather = self._gather(layout)
         if self._queue is None:
-            self._write_block(rows, gather, layout, k0)
+            if self._failed:
+                return
+            try:
+                self._write_block(rows, gather, layout, k0)
+            except OSError as e:
+                raise self._write_error(e) from e
             return
         # the previous chunk is on disk first (so at most the chunk being
         # written and the one being simulated are not yet in the file)
         self._queue.join()
         self._raise_worker_error()
+        if self._failed:
+            return
         self._queue.put((rows, gather, layout, k0))
 
     def _scene_poses(self, rows: np.ndarray, layout: dict[str, slice], k0: int) -> np.ndarray:
