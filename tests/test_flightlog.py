@@ -31,8 +31,8 @@ NUMERIC = ["/mjflap/state", "/mjflap/wings", "/mjflap/aero/right", "/mjflap/aero
 
 
 def observe(sim, log) -> None:
-    """Attach the log to the simulation (to become ``sim.add_observer(log)``)."""
-    sim.observers = (log,)
+    """Attach the log to the simulation."""
+    sim.add_observer(log)
 
 
 def fly(path: Path, wingbeats: float = 1.5, **kw):

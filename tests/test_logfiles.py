@@ -27,7 +27,7 @@ from mjflap.logs import FlightLog
 from mjflap.sim.simulation import load_simulation
 sim = load_simulation()
 with FlightLog(sys.argv[1], sim, background=False) as log:
-    sim.observers = (log,)
+    sim.add_observer(log)
     sim.run(1)
     log.flush()
     print("writing", flush=True)
@@ -91,7 +91,7 @@ def test_an_exception_after_logging_keeps_the_log(tmp_path):
     sim = load_simulation()
     path = tmp_path / "crash.mcap"
     with pytest.raises(RuntimeError), FlightLog(path, sim) as log:
-        sim.observers = (log,)
+        sim.add_observer(log)
         sim.run(0.3)
         raise RuntimeError("boom")
     assert path.is_file() and not log.partial_path.exists()

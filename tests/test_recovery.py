@@ -36,7 +36,7 @@ def intact(tmp_path_factory):
     path = tmp_path_factory.mktemp("recovery") / "flight.mcap"
     sim = load_simulation()
     with FlightLog(path, sim, chunk_steps=40) as log:
-        sim.observers = (log,)
+        sim.add_observer(log)
         sim.run(2)
     data = path.read_bytes()
     with open(path, "rb") as f:
@@ -219,7 +219,7 @@ def test_zstd_and_no_crc_logs_recover_too(tmp_path):
         path = tmp_path / f"{sorted(kw)[0]}.mcap"
         sim = load_simulation()
         with FlightLog(path, sim, chunk_steps=40, **kw) as log:
-            sim.observers = (log,)
+            sim.add_observer(log)
             sim.run(1)
         data = path.read_bytes()
         with open(path, "rb") as f:
@@ -272,7 +272,7 @@ def test_a_corrupted_model_xml_is_reported(intact, tmp_path, capsys):
 def test_model_xml_that_contradicts_model_mjb_is_reported(tmp_path, capsys):
     sim = load_simulation()
     with FlightLog(tmp_path / "ok.mcap", sim) as log:
-        sim.observers = (log,)
+        sim.add_observer(log)
         sim.run(0.2)
     xml = replay.read_log(tmp_path / "ok.mcap").attachments["model.xml"].decode()
     heavier = re.sub(r'(<body name="thorax"[^>]*>\s*<inertial[^>]*mass=")([^"]+)"',
@@ -285,7 +285,7 @@ def test_model_xml_that_contradicts_model_mjb_is_reported(tmp_path, capsys):
         sim.model_xml = text  # what FlightMetadata.from_simulation records (valid CRC)
         path = tmp_path / f"{name}.mcap"
         with FlightLog(path, sim) as log:
-            sim.observers = (log,)
+            sim.add_observer(log)
             sim.run(0.2)
         rec = replay.read_log(path)
         assert rec.report.complete  # the file is whole: the content contradicts itself

@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def observe(sim, log) -> None:
-    """Attach the log to the simulation (to become ``sim.add_observer(log)``)."""
-    sim.observers = (log,)
+    """Attach the log to the simulation."""
+    sim.add_observer(log)
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +78,7 @@ from mjflap.logs import FlightLog
 from mjflap.sim.simulation import load_simulation
 sim = load_simulation()
 with FlightLog(sys.argv[1], sim) as log:
-    sim.observers = (log,)
+    sim.add_observer(log)
     print("started", flush=True)
     sim.run(200)
 """

@@ -410,11 +410,11 @@ def flight_log(args: argparse.Namespace, sim):
     @contextlib.contextmanager
     def attached():
         with log:
-            sim.observers = (*tuple(sim.observers), log)
+            sim.add_observer(log)
             try:
                 yield log
             finally:
-                sim.observers = tuple(o for o in sim.observers if o is not log)
+                sim.remove_observer(log)
 
     return attached()
 
