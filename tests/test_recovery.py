@@ -15,12 +15,15 @@ import re
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
 from mjflap.cli import main
+from mjflap.errors import InputError
 from mjflap.logs import FlightLog, replay
 from mjflap.logs.metadata import check_model_attachments, compare_models, model_from_binary
 from mjflap.sim.simulation import load_simulation
@@ -309,3 +312,57 @@ def test_compare_models_finds_sizes_and_arrays(intact):
     diff = compare_models(other, mjb)
     assert any(d.startswith("nq differs") for d in diff)
     assert dataclasses.is_dataclass(rec.report)
+
+
+# --------------------------------------------------------------------------
+# any damage: never a traceback, never a message that was not written
+# --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A small log (0.4 wingbeat, 10 steps a chunk: 16 chunks) and its messages."""
+    path = tmp_path_factory.mktemp("small") / "small.mcap"
+    sim = load_simulation()
+    with FlightLog(path, sim, chunk_steps=10) as log:
+        sim.add_observer(log)
+        sim.run(0.4)
+    return path.read_bytes(), set(messages(replay.read_log(path)))
+
+
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=st.lists(st.tuples(st.floats(0, 1), st.integers(1, 3000), st.integers(0, 2)),
+                      min_size=1, max_size=3))
+def test_any_damage_recovers_only_written_messages(small, tmp_path, edits):
+    """Random cuts, bit flips and garbage spans: read_log returns (or says in one
+    InputError why it cannot) and every recovered message is one that was
+    written, at its own time; the report's counts add up."""
+    data, written = small
+    b = bytearray(data)
+    rng = np.random.default_rng(len(edits))
+    for where, n, kind in edits:
+        at = int(where * (len(b) - 1))
+        if kind == 0:
+            b = b[:at]
+        elif kind == 1:
+            b[at] ^= 1 << (n % 8)
+        else:
+            b[at:at + n] = rng.integers(0, 256, len(b[at:at + n]), dtype=np.uint8).tobytes()
+    path = tmp_path / "h.mcap"
+    path.write_bytes(bytes(b))
+    try:
+        rec = replay.read_log(path)
+    except InputError as e:
+        assert "\n" not in str(e)
+        return
+    got = messages(rec)
+    assert set(got) <= written and len(set(got)) == len(got)
+    r = rec.report
+    if r.complete:
+        assert set(got) == written and not r.lost
+    else:
+        assert r.problems and r.stopped
+    if r.lost_messages is not None and r.expected_messages is not None:
+        assert r.messages + r.lost_messages == r.expected_messages
+    check_words(r.stopped)

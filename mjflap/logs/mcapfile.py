@@ -479,9 +479,8 @@ class ChunkHeader:
     rstart: int
 
     def label(self) -> str:
-        """``"chunk at byte N (messages a-b s)"``."""
-        return (f"chunk at byte {self.offset} (messages {self.t_lo * 1e-9:.6f}-"
-                f"{self.t_hi * 1e-9:.6f} s)")
+        """``"chunk at byte N"`` (its time range is the lost span's)."""
+        return f"chunk at byte {self.offset}"
 
 
 @dataclass

@@ -317,7 +317,7 @@ class _Scanner:
         buf, limit = self.buf, self.limit
         if pos + 9 > limit:
             return self.lose(pos, f"{limit - pos} bytes at byte {pos} are too few for a record"
-                             + (" (the file is cut off)" if limit == self.size else ""))
+                             + ("; the file is cut off" if limit == self.size else ""))
         op, n = buf[pos], self.u64(pos + 1)
         if op not in RECORD_NAMES:
             return self.lose(pos, f"no valid record at byte {pos} (0x{op:02x} is not an MCAP "
@@ -332,7 +332,7 @@ class _Scanner:
                     if end > self.size and limit == self.size:
                         return self.lose(pos, f"the file is cut off inside the {head.label()}: "
                                          f"{self.size - pos} of its {end - pos} bytes are there")
-            cut = " (the file is cut off)" if limit == self.size else ""
+            cut = "; the file is cut off" if limit == self.size else ""
             return self.lose(pos, f"the {name} record at byte {pos} claims {n} bytes, past "
                              f"the end of the data{cut}")
         try:
@@ -612,8 +612,8 @@ class _Scanner:
         open_end = b >= self.limit and not self.out.data_end
         after_data = self.data_end_at is not None and a > self.data_end_at
         if after_data:
-            self.out.problems.append(f"bytes {a}-{b} after the data section are damaged ("
-                                     f"{reason}); no messages lost")
+            self.out.problems.append(f"the summary after the data section is damaged or cut "
+                                     f"off at bytes {a}-{b} ({reason}); no messages lost")
             return None
         prev, nxt = self.neighbours(a, b)
         good = {g[0] for g in self.good}
