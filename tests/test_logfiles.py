@@ -190,3 +190,23 @@ def test_log_write_error_is_an_mjflap_error():
     from mjflap.errors import MjflapError
 
     assert issubclass(LogWriteError, MjflapError) and issubclass(LogWriteError, OSError)
+
+
+def test_a_refused_log_costs_no_computing(keep, capsys, monkeypatch):
+    """--log is checked before the command computes anything (the periodic
+    trim, the stability analysis): nothing computed is thrown away."""
+    import mjflap.cli as cli
+
+    def computed(*a, **k):
+        raise AssertionError("computed before the --log file was checked")
+
+    monkeypatch.setattr(cli, "_run_trim", computed)
+    monkeypatch.setattr(cli, "_trimmed_simulation", computed)
+    path, data = keep
+    capsys.readouterr()
+    for argv in (["stability", "--log", str(path)], ["fly", "--from-trim", "--log", str(path)],
+                 ["stability", "--log", str(path.parent / "no" / "x.mcap"), "--overwrite"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert ("exists; give --overwrite" in err or "does not exist" in err), err
+    assert path.read_bytes() == data

@@ -137,7 +137,7 @@ def test_fly_statistics_unchanged_by_streaming(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("extra, what", [(["--save", "x.npz"], "GiB of memory"),
-                                         (["--log", "x.mcap"], "GB free")])
+                                         (["--log", "x.mcap", "--overwrite"], "GB free")])
 def test_absurd_wingbeats_are_refused_up_front(tmp_path, monkeypatch, capsys, extra, what):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "x.mcap").write_bytes(b"keep me")

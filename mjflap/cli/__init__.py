@@ -349,9 +349,31 @@ def _add_trim_parsers(sub) -> None:
 
 
 # --- flight log ---
+class _LogOption(argparse.Action):
+    """``--log FILE``: also makes the command check the --log options
+    (:func:`check_log_arguments`) before it computes anything."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        setattr(namespace, self.dest, values)
+        func = getattr(namespace, "func", None)  # the subcommand's default, set before options
+        if func is not None and not getattr(func, "checks_log", False):
+            def checked(args: argparse.Namespace) -> int:
+                check_log_arguments(args)
+                return func(args)
+
+            checked.checks_log = True
+            checked.__wrapped__ = func
+            namespace.func = checked
+
+
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--log FILE [--log-every N] [--overwrite] ...`` for every command that simulates."""
-    parser.add_argument("--log", metavar="FILE.mcap", help="write an MCAP flight log "
+    """``--log FILE [--log-every N] [--overwrite] ...`` for every command that simulates.
+
+    A command given ``--log`` checks the log options and the file first
+    (:func:`check_log_arguments`): a refused file costs no computing.
+    """
+    parser.add_argument("--log", action=_LogOption, metavar="FILE.mcap",
+                        help="write an MCAP flight log "
                         "(replay with: mjflap replay FILE); written as FILE.partial and "
                         "renamed when the flight ends; an existing FILE is refused")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing "
@@ -372,8 +394,8 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
 def check_log_arguments(args: argparse.Namespace) -> None:
     """Refuse bad ``--log*`` values and a ``--log`` file that must not be written.
 
-    Touches nothing; a command calls it before any computing (and
-    :func:`flight_log` again before it opens the file).
+    Touches nothing. Runs before the command computes anything (``--log``
+    wraps the command, :class:`_LogOption`) and again in :func:`flight_log`.
     """
     import math
 
