@@ -38,9 +38,7 @@ from mjflap.cli.checks import (
 ROOT = Path(__file__).resolve().parents[1]
 #: Options whose help the validate / replay owners add (issue 10): drop an
 #: entry once its parser has the help.
-HELP_PENDING = {("validate", "--trials"), ("validate", "--seed"), ("validate", "--json"),
-                ("replay", "file"), ("replay", "--export"), ("replay", "--fps"),
-                ("replay", "--width"), ("replay", "--height"), ("replay", "--json")}
+HELP_PENDING = {("validate", "--trials"), ("validate", "--seed"), ("validate", "--json")}
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:

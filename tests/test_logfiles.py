@@ -36,7 +36,8 @@ with FlightLog(sys.argv[1], sim, background=False) as log:
 
 
 def _fly(path: Path, *extra: str) -> list[str]:
-    return ["fly", "--wingbeats", "0.3", "--no-progress", "--log", str(path), *extra]
+    return ["fly", "--untrimmed", "--wingbeats", "0.3", "--no-progress", "--log", str(path),
+            *extra]
 
 
 def _mjflap(*args: str) -> subprocess.CompletedProcess:
@@ -59,7 +60,8 @@ def test_an_existing_log_is_refused_and_untouched(keep, capsys):
         FlightLog(path, load_simulation())
     assert main(_fly(path)) == 2
     err = capsys.readouterr().err
-    assert "keep.mcap' exists; give --overwrite" in err and len(err.splitlines()) == 1
+    assert "keep.mcap" in err and "exists; give --overwrite" in err
+    assert len(err.splitlines()) == 1
     assert path.read_bytes() == data
     assert sorted(os.listdir(path.parent)) == ["keep.mcap"]
 
@@ -167,17 +169,19 @@ from mjflap.cli import main
 from mjflap.sim.simulation import load_simulation
 load_simulation().run(0.1)  # compiled and cached before the limit
 resource.setrlimit(resource.RLIMIT_FSIZE, (2_000_000, resource.RLIM_INFINITY))
-sys.exit(main(["fly", "--wingbeats", "6", "--no-progress", "--log", sys.argv[1]]))
+sys.exit(main(["fly", "--untrimmed", "--wingbeats", "6", "--no-progress", "--log",
+               sys.argv[1]]))
 """
 
 
 def test_a_failed_write_keeps_what_was_written(tmp_path):
     """A file size limit (like a full disk) stops the log mid-flight: one line,
-    exit 2, and the .partial holds every chunk written before, recoverable."""
+    exit 1 (a runtime failure), and the .partial holds every chunk written
+    before, recoverable."""
     path = tmp_path / "full.mcap"
     out = subprocess.run([sys.executable, "-c", WRITE_LIMIT, str(path)], capture_output=True,
                          text=True, cwd=ROOT, timeout=300)
-    assert out.returncode == 2, out.stderr
+    assert out.returncode == 1, out.stderr
     assert "writing failed" in out.stderr and "full.mcap.partial" in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert not path.exists()
@@ -186,22 +190,23 @@ def test_a_failed_write_keeps_what_was_written(tmp_path):
     assert replay.verify(rec)["identical"]
 
 
-def test_log_write_error_is_an_mjflap_error():
+def test_log_write_error_is_a_runtime_os_error():
     from mjflap.errors import MjflapError
 
-    assert issubclass(LogWriteError, MjflapError) and issubclass(LogWriteError, OSError)
+    assert issubclass(LogWriteError, OSError) and not issubclass(LogWriteError, MjflapError)
 
 
 def test_a_refused_log_costs_no_computing(keep, capsys, monkeypatch):
     """--log is checked before the command computes anything (the periodic
     trim, the stability analysis): nothing computed is thrown away."""
     import mjflap.cli as cli
+    import mjflap.cli.fly as fly
 
     def computed(*a, **k):
         raise AssertionError("computed before the --log file was checked")
 
     monkeypatch.setattr(cli, "_run_trim", computed)
-    monkeypatch.setattr(cli, "_trimmed_simulation", computed)
+    monkeypatch.setattr(fly, "_trimmed_simulation", computed)
     path, data = keep
     capsys.readouterr()
     for argv in (["stability", "--log", str(path)], ["fly", "--from-trim", "--log", str(path)],

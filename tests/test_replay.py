@@ -90,8 +90,9 @@ def _fly_command(path: Path) -> list[str]:
     probe = subprocess.run([sys.executable, "-m", "mjflap.cli", "fly", "--help"],
                            capture_output=True, text=True)
     if probe.returncode == 0 and "--log" in probe.stdout:
-        return [sys.executable, "-m", "mjflap.cli", "fly", "--wingbeats", "200", "--log",
-                str(path)]
+        untrimmed = ["--untrimmed"] if "--untrimmed" in probe.stdout else []
+        return [sys.executable, "-m", "mjflap.cli", "fly", *untrimmed, "--wingbeats", "200",
+                "--log", str(path)]
     return [sys.executable, "-c", FLY_SCRIPT, str(path)]
 
 

@@ -442,33 +442,21 @@ def flight_log(args: argparse.Namespace, sim):
 
 
 def _replay_outputs(args: argparse.Namespace) -> None:
-    """Refuse replay outputs that cannot or must not be written, before reading."""
+    """Refuse to replace existing replay outputs without ``--overwrite`` (the
+    other path and number checks: :func:`mjflap.cli.checks.check_arguments`)."""
     from pathlib import Path
 
     from mjflap.errors import InputError
 
-    if args.frame_dt is not None and not (args.frame_dt > 0 and np.isfinite(args.frame_dt)):
-        raise InputError(f"--frame-dt must be a time > 0 [s], got {args.frame_dt!r}")
-    for name in ("fps", "width", "height"):
-        if getattr(args, name) < 1:
-            raise InputError(f"--{name} must be >= 1, got {getattr(args, name)!r}")
+    if args.overwrite:
+        return
     for opt, value in (("--export", args.export), ("--plot", args.plot),
-                       ("--video", args.video), ("--frames", args.frames)):
-        if not value:
-            continue
-        path = Path(value)
-        if not path.parent.is_dir():
-            raise InputError(f"{opt} {value!r}: the folder {str(path.parent)!r} does not exist")
-        if opt == "--frames":
-            if path.exists() and not path.is_dir():
-                raise InputError(f"--frames {value!r} is a file, not a folder")
-            if path.is_dir() and any(path.glob("frame_*.png")) and not args.overwrite:
-                raise InputError(f"--frames {value!r} holds frames already; give --overwrite "
-                                 "to replace them")
-        elif path.is_dir():
-            raise InputError(f"{opt} {value!r} is a folder; give a file name")
-        elif path.exists() and not args.overwrite:
-            raise InputError(f"{opt} {value!r} exists; give --overwrite to replace it")
+                       ("--video", args.video)):
+        if value and Path(value).is_file():
+            raise InputError(f"{opt} {value}: exists; give --overwrite to replace it")
+    if args.frames and Path(args.frames).is_dir() and any(Path(args.frames).glob("frame_*.png")):
+        raise InputError(f"--frames {args.frames}: holds frames already; give --overwrite to "
+                         "replace them")
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

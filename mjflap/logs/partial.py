@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 from typing import BinaryIO
 
-from mjflap.errors import InputError, MjflapError
+from mjflap.errors import InputError
 
 try:  # POSIX advisory locks; without them (Windows) O_EXCL alone refuses a second writer
     import fcntl
@@ -44,12 +44,13 @@ __all__ = ["SUFFIX", "LogWriteError", "PartialFile", "being_written", "partial_p
 SUFFIX = ".partial"
 
 
-class LogWriteError(MjflapError, OSError):
-    """Writing a log failed (disk full, file size limit, I/O error).
+class LogWriteError(OSError):
+    """Writing a log failed (disk full, file size limit, I/O error): a runtime failure.
 
-    The message names the file, the operating system's reason and where what
-    was written so far is kept (the ``.partial`` file, recoverable by
-    ``mjflap replay``).
+    An :class:`OSError` (the CLI reports it in one line, exit 1), not bad
+    input. The message names the file, the operating system's reason and
+    where what was written so far is kept (the ``.partial`` file,
+    recoverable by ``mjflap replay``).
     """
 
 
