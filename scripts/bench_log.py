@@ -46,9 +46,11 @@ PER_STEP = "per-step observer path (sim.chunked=False), default log"
 
 
 def observe(sim, log) -> None:
-    """Make ``log`` the simulation's only observer, or none when None (to
-    become ``sim.add_observer(log)`` / ``sim.remove_observer(log)``)."""
-    sim.observers = (log,) if log is not None else ()
+    """Make ``log`` the simulation's only observer, or none when None."""
+    for ob in sim.observers:
+        sim.remove_observer(ob)
+    if log is not None:
+        sim.add_observer(log)
 
 
 def main() -> None:

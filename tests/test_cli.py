@@ -38,7 +38,6 @@ from mjflap.cli.checks import (
 ROOT = Path(__file__).resolve().parents[1]
 #: Options whose help the validate / replay owners add (issue 10): drop an
 #: entry once its parser has the help.
-HELP_PENDING = {("validate", "--trials"), ("validate", "--seed"), ("validate", "--json")}
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:
@@ -430,16 +429,7 @@ def test_missing_matplotlib_fails_before_computing(monkeypatch, tmp_path):
 def test_every_option_has_help(command):
     for a in SUBPARSERS[command]._actions:
         name = a.option_strings[0] if a.option_strings else a.dest
-        if (command, name) in HELP_PENDING:
-            continue
         assert a.help and a.help.strip(), (command, name)
-
-
-def test_help_pending_list_is_still_pending():
-    """Fails once the owners add the help: then drop the entry from HELP_PENDING."""
-    still = {(c, n) for c, n in HELP_PENDING for a in SUBPARSERS[c]._actions
-             if (a.option_strings[0] if a.option_strings else a.dest) == n and not a.help}
-    assert still == HELP_PENDING
 
 
 def test_help_lists_presets_and_sets_without_class_names():

@@ -676,9 +676,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "cases needs n-K >= 3)")
     v.add_argument("--trials", default="10000", metavar="N",
                    help="random subsets per K (default 10000)")
-    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--seed", type=int, default=0, help="random seed of the --subsample "
+                   "trials (default 0; the same seed gives the same subsets)")
     v.add_argument("--plot", help="histogram PNG for --subsample (fig 9)")
-    v.add_argument("--json", action="store_true")
+    v.add_argument("--json", action="store_true", help="print the result as JSON")
     v.set_defaults(func=cmd_validate)
 
     f = sub.add_parser("forces", help="tethered hawkmoth loads over one wingbeat")

@@ -359,11 +359,12 @@ def rebuild_simulation(rec: FlightRecord):
     if not exact:  # not the keyframe (e.g. a periodic-trim orbit, or opened mid-run)
         spec = int(init.get("integration_spec", mujoco.mjtState.mjSTATE_INTEGRATION))
         mujoco.mj_setState(model, d, np.array(init["integration"]), spec)
-        mujoco.mj_forward(model, d)
+        mujoco.mj_forward(model, d)  # qacc under the logged loads (if no lag was logged)
+        qacc = d.qacc.copy()
         if "qvel_lag" in init:
-            d.qacc[:] = _qacc_for_lag(d.qvel, np.array(init["qvel_lag"]),
-                                      np.array(init.get("qacc", d.qacc)), model.opt.timestep)
-        sim.injector.prime()  # the lagged acceleration of the first step's loads
+            qacc = _qacc_for_lag(d.qvel, np.array(init["qvel_lag"]),
+                                 np.array(init.get("qacc", qacc)), model.opt.timestep)
+        sim.set_state(qacc=qacc)  # primes the lagged acceleration of the first step's loads
     return sim, exact
 
 

@@ -45,7 +45,6 @@ non-Fourier kinematics select the per-step path.
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -228,20 +227,6 @@ class Simulation:
         """The observers, in call order (a tuple; change it with
         :meth:`add_observer` / :meth:`remove_observer`)."""
         return self._observers
-
-    @observers.setter
-    def observers(self, value: Sequence) -> None:
-        # transitional: callers that still assign the tuple keep working (validated,
-        # and honoured by step(), which the old closure was not); remove once they
-        # use add_observer / remove_observer
-        warnings.warn("assigning Simulation.observers is deprecated; use "
-                      "sim.add_observer(ob) / sim.remove_observer(ob)", DeprecationWarning,
-                      stacklevel=2)
-        value = tuple(value)
-        for ob in value:
-            self._check_observer(ob)
-        self._observers = value
-        self._bind()
 
     def add_observer(self, observer: Any) -> None:
         """Call ``observer`` after every following step.
