@@ -158,7 +158,7 @@ def _check_number(dest: str, value) -> None:
             try:
                 v = float(v)
             except ValueError:
-                raise InputError(f"{_option(dest)} must be a number, got {v!r}") from None
+                continue  # not a number: the command's own parser names the problem
         if isinstance(v, float) and not math.isfinite(v):
             raise InputError(f"{_option(dest)} must be a finite number, got {v!r}")
         if v < lo or (v == lo and not inclusive):
@@ -227,8 +227,8 @@ def check_arguments(args: argparse.Namespace) -> None:
                 raise InputError(f"{_option(dest)} {spec}: not a regular file")
     if given.get("subsample"):
         parts = given["subsample"].split(",")
-        if not all(s.strip().isdigit() and int(s) >= 1 for s in parts):
-            raise InputError(f"--subsample expects comma-separated integers >= 1, got "
+        if not all(s.strip().isdigit() for s in parts):  # the range needs the case count:
+            raise InputError(f"--subsample expects comma-separated integers, got "  # validation
                              f"{given['subsample']!r}")
     for dest in (*OUTPUT_FILES, *OUTPUT_DIRS):
         if given.get(dest):
