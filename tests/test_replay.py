@@ -210,16 +210,43 @@ def test_render_frames_and_video(log_path, tmp_path):
     video = tmp_path / "f.mp4"
     out = subprocess.run([sys.executable, "-m", "mjflap.cli", "replay", str(log_path),
                           "--frames", str(frames), "--video", str(video), "--frame-dt",
-                          "0.004", "--width", "160", "--height", "120", "--json"],
+                          "0.004", "--width", "160", "--height", "120", "--json",
+                          "--progress"],
                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout)["render"]
     assert "floor" in res["scene"]  # rendered inside a lit scene
+    assert res["quality"] == "fast" and res["frames_per_second"] > 0
+    # progress: the last report names every frame
+    assert f"frame {res['frames']}/{res['frames']}" in out.stderr
     pngs = sorted(frames.glob("*.png"))
     assert len(pngs) == res["frames"] >= 10
     assert pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     if res.get("video"):
         assert video.stat().st_size > 1000
+
+
+def test_full_quality_renders_the_same_frames_differently(log_path, tmp_path):
+    """quality="full" keeps shadows, reflections and multisampling: same frame
+    count, different pixels than "fast" (so the switch does something)."""
+    backend = _gl_backend()
+    if backend is None:
+        pytest.skip("no OpenGL backend: install libegl1 (MUJOCO_GL=egl) or libosmesa6")
+    code = ("import sys, json; from mjflap.logs import replay; "
+            "rec = replay.read_log(sys.argv[1]); "
+            "a = replay.render(rec, frames=sys.argv[2], frame_dt=0.02, width=96, height=72); "
+            "b = replay.render(rec, frames=sys.argv[3], frame_dt=0.02, width=96, height=72, "
+            "quality='full'); print(json.dumps([a['frames'], b['frames']]))")
+    env = {**os.environ, "MUJOCO_GL": backend}
+    out = subprocess.run([sys.executable, "-c", code, str(log_path), str(tmp_path / "a"),
+                          str(tmp_path / "b")], capture_output=True, text=True, env=env,
+                         cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr
+    na, nb = json.loads(out.stdout)
+    assert na == nb >= 2
+    fast = [f.read_bytes() for f in sorted((tmp_path / "a").glob("*.png"))]
+    full = [f.read_bytes() for f in sorted((tmp_path / "b").glob("*.png"))]
+    assert len(fast) == len(full) == na and fast != full
 
 
 def test_write_png_round_trips_through_zlib(tmp_path):

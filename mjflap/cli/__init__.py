@@ -571,9 +571,18 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.plot:
         out["plot"] = replay.plot(rec, args.plot)["plot"]
     if args.video or args.frames:
+        show = args.progress or (sys.stderr.isatty() and not args.no_progress)
+
+        def frames_done(done: int, total: int, rate: float) -> None:
+            sys.stderr.write(f"\rmjflap replay: frame {done}/{total} ({rate:.1f} frames/s)"
+                             + ("\n" if done == total else ""))
+            sys.stderr.flush()
+
         out["render"] = replay.render(rec, video=args.video, frames=args.frames,
                                       frame_dt=args.frame_dt, fps=args.fps,
-                                      width=args.width, height=args.height)
+                                      width=args.width, height=args.height,
+                                      quality=args.quality,
+                                      progress=frames_done if show else None)
     if args.json:
         print(json.dumps(out["verify"] if args.verify and not (args.export or args.plot
                                                                or args.video or args.frames)
@@ -626,6 +635,12 @@ def _add_replay_parser(sub) -> None:
     r.add_argument("--fps", type=int, default=30, help="video frames per second (default 30)")
     r.add_argument("--width", type=int, default=640, help="image width [pixels]")
     r.add_argument("--height", type=int, default=480, help="image height [pixels]")
+    r.add_argument("--quality", choices=("fast", "full"), default="fast",
+                   help="fast (default): no multisampling, shadows or reflections, x264 "
+                   "ultrafast; full: all of them (slow in software OpenGL)")
+    r.add_argument("--progress", action="store_true", help="frame progress on stderr even "
+                   "when it is not a terminal")
+    r.add_argument("--no-progress", action="store_true", help="no progress on stderr")
     r.add_argument("--overwrite", action="store_true", help="replace existing --export, "
                    "--plot, --video files and --frames")
     r.add_argument("--json", action="store_true", help="print JSON (with --verify alone: the "

@@ -28,6 +28,8 @@ import json
 import os
 import shutil
 import subprocess
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -590,8 +592,16 @@ def plot(rec: FlightRecord, path: str | os.PathLike) -> dict:
 # --------------------------------------------------------------------------
 
 
+#: ``render(quality=...)``: "fast" turns off multisampling, shadows and reflections
+#: and encodes with x264's ultrafast preset (software OpenGL on a machine without a
+#: GPU renders a frame 10-15x faster so; see README), "full" keeps all three.
+QUALITIES = ("fast", "full")
+
+
 def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = None,
-           frame_dt: float = 5e-4, fps: int = 30, width: int = 640, height: int = 480) -> dict:
+           frame_dt: float = 5e-4, fps: int = 30, width: int = 640, height: int = 480,
+           quality: str = "fast",
+           progress: Callable[[int, int, float], None] | None = None) -> dict:
     """Render the logged states with :class:`mujoco.Renderer`, tracking the thorax.
 
     Headless: set ``MUJOCO_GL=egl`` or ``osmesa`` before MuJoCo is imported.
@@ -611,12 +621,20 @@ def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = 
         Video frame rate [1/s].
     width, height : int, optional
         Image size [pixels].
+    quality : {"fast", "full"}, optional
+        :data:`QUALITIES`: "fast" (default) without multisampling, shadows and
+        reflections; "full" with them.
+    progress : callable, optional
+        ``progress(done, total, frames_per_second)``, called about once a
+        second and after the last frame (wall-clock rate of rendering and
+        encoding).
 
     Returns
     -------
     dict
-        ``frames`` (count), ``frame_dt_s``, ``scene`` (:func:`render_model`'s
-        note) and ``video``, ``frames_dir``, ``note`` where they apply.
+        ``frames`` (count), ``frame_dt_s``, ``quality``, ``frames_per_second``
+        (wall clock), ``scene`` (:func:`render_model`'s note) and ``video``,
+        ``frames_dir``, ``note`` where they apply.
 
     Raises
     ------
@@ -625,8 +643,14 @@ def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = 
     """
     import mujoco
 
+    if quality not in QUALITIES:
+        raise InputError(f"replay: quality must be one of {', '.join(QUALITIES)}, got "
+                         f"{quality!r}")
     md = rec.flight_metadata()
     model, scene_note = render_model(md)
+    fast = quality == "fast"
+    if fast:
+        model.vis.quality.offsamples = 0  # no multisample buffer
     data = mujoco.MjData(model)
     t = rec.column("/mjflap/state", "time")
     qpos = rec.column("/mjflap/state", "qpos")
@@ -646,29 +670,39 @@ def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = 
     cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     cam.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "thorax")
     cam.distance, cam.azimuth, cam.elevation = 0.15, 120.0, -20.0
-    out: dict = {"frames": int(len(picks)), "frame_dt_s": frame_dt, "scene": scene_note}
+    out: dict = {"frames": int(len(picks)), "frame_dt_s": frame_dt, "quality": quality,
+                 "scene": scene_note}
     ffmpeg = shutil.which("ffmpeg") if video else None
     proc = None
     if video and ffmpeg:
         proc = subprocess.Popen(
             [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
              "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-c:v", "libx264",
-             "-pix_fmt", "yuv420p", str(video)], stdin=subprocess.PIPE)
+             *(["-preset", "ultrafast"] if fast else []), "-pix_fmt", "yuv420p", str(video)],
+            stdin=subprocess.PIPE)
     folder = Path(frames) if frames else (Path(str(video) + "_frames") if video and not ffmpeg
                                           else None)
     if folder:
         folder.mkdir(parents=True, exist_ok=True)
+    t0 = last = time.perf_counter()
     try:
         for k, i in enumerate(picks):
             data.qpos[:] = qpos[i]
             data.time = t[i]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, cam)
+            if fast:
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
             img = renderer.render()
             if proc is not None:
                 proc.stdin.write(img.tobytes())
             if folder:
                 write_png(folder / f"frame_{k:05d}.png", img)
+            now = time.perf_counter()
+            if progress is not None and (now - last >= 1.0 or k + 1 == len(picks)):
+                progress(k + 1, len(picks), (k + 1) / max(now - t0, 1e-9))
+                last = now
     finally:
         renderer.close()
         if proc is not None:
@@ -676,6 +710,7 @@ def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = 
             rc = proc.wait()
             if rc:
                 raise InputError(f"replay --video: ffmpeg failed (exit {rc})")
+    out["frames_per_second"] = len(picks) / max(time.perf_counter() - t0, 1e-9)
     if video and ffmpeg:
         out["video"] = str(video)
     elif video:
