@@ -26,6 +26,7 @@ import json
 import os
 import tempfile
 import time
+from pathlib import Path
 
 from mjflap.logs import FlightLog
 from mjflap.sim.simulation import load_simulation
@@ -92,7 +93,8 @@ def bench(args: argparse.Namespace, path: str) -> dict:
         sim.chunked = chunked
         log = None
         if kw is not None:
-            log = FlightLog(path, sim, overwrite=True, **kw)
+            Path(path).unlink(missing_ok=True)  # a new log, as a user's flight writes
+            log = FlightLog(path, sim, **kw)
             log.open()
         observe(sim, log)
         c0, t0 = time.process_time(), time.perf_counter()

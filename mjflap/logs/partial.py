@@ -18,9 +18,14 @@ A log ``flight.mcap`` is written as ``flight.mcap.partial`` and renamed to
 * crash safety is unchanged: every chunk goes to the operating system as it
   is written, so a killed writer leaves ``flight.mcap.partial`` readable up to
   its last whole chunk (``mjflap replay flight.mcap.partial`` recovers it),
-  and a reader never finds a half-written file under the final name. The
-  finished file is fsync'ed before the rename (and the folder after it), so
-  the final name never points at data still in the page cache.
+  and a reader never finds a half-written file under the final name. When
+  the finished log replaces an existing file (``--overwrite``), it is
+  fsync'ed before the rename (and the folder after it), so a power loss can
+  never leave the old file's name on data still in the page cache. A new
+  log is not fsync'ed: that would write the whole file synchronously at the
+  end (measured: +40 % of a 20-wingbeat flight's wall time, 2 x 9 ms for
+  12.7 MB), and a power loss can cost it only its unflushed tail, which
+  :func:`mjflap.logs.replay.read_log` reports as a cut-off file.
 """
 
 from __future__ import annotations
@@ -219,7 +224,8 @@ class PartialFile:
         return self.file
 
     def publish(self) -> None:
-        """fsync, rename ``partial`` to ``path`` (replacing it only with ``overwrite``), close.
+        """Rename ``partial`` to ``path`` (replacing it only with ``overwrite``, then
+        after an fsync of the file and, afterwards, of its folder), close.
 
         Raises
         ------
@@ -230,7 +236,9 @@ class PartialFile:
             fsync or rename failed (the log stays as ``partial``).
         """
         f = self.file
-        os.fsync(f.fileno())
+        replacing = self.overwrite and os.path.lexists(self.path)
+        if replacing:  # the old file's name must never point at unflushed data
+            os.fsync(f.fileno())
         if self.overwrite:
             os.replace(self.partial, self.path)
         else:
@@ -248,7 +256,8 @@ class PartialFile:
                 os.rename(self.partial, self.path)
             else:
                 os.unlink(self.partial)
-        self._sync_folder()
+        if replacing:
+            self._sync_folder()
         self.file = None
         f.close()  # releases the lock
 
