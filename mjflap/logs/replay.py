@@ -592,6 +592,16 @@ def plot(rec: FlightRecord, path: str | os.PathLike) -> dict:
 # --------------------------------------------------------------------------
 
 
+def _encoder(ffmpeg: str, video: str, width: int, height: int, fps: int,
+             fast: bool) -> subprocess.Popen:
+    """ffmpeg reading raw RGB frames on stdin into an H.264 ``video``."""
+    return subprocess.Popen(
+        [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+         "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-c:v", "libx264",
+         *(["-preset", "ultrafast"] if fast else []), "-pix_fmt", "yuv420p", str(video)],
+        stdin=subprocess.PIPE)
+
+
 #: ``render(quality=...)``: "fast" turns off multisampling, shadows and reflections
 #: and encodes with x264's ultrafast preset (software OpenGL on a machine without a
 #: GPU renders a frame 10-15x faster so; see README), "full" keeps all three.
@@ -673,13 +683,7 @@ def render(rec: FlightRecord, *, video: str | None = None, frames: str | None = 
     out: dict = {"frames": int(len(picks)), "frame_dt_s": frame_dt, "quality": quality,
                  "scene": scene_note}
     ffmpeg = shutil.which("ffmpeg") if video else None
-    proc = None
-    if video and ffmpeg:
-        proc = subprocess.Popen(
-            [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-             "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-c:v", "libx264",
-             *(["-preset", "ultrafast"] if fast else []), "-pix_fmt", "yuv420p", str(video)],
-            stdin=subprocess.PIPE)
+    proc = _encoder(ffmpeg, video, width, height, fps, fast) if video and ffmpeg else None
     folder = Path(frames) if frames else (Path(str(video) + "_frames") if video and not ffmpeg
                                           else None)
     if folder:
