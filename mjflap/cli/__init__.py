@@ -321,8 +321,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
 
             model = load_model()
         stability.require_free_model(model)  # before anything runs
-    progress = Progress("stability", args.progress or (sys.stderr.isatty()
-                                                        and not args.no_progress))
+    progress = Progress.of("stability", args)
     tr = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
                         lambda: _run_trim(args, geometry, cs))
     res = stability.averaged_stability(cs, trim_result=tr)
@@ -571,18 +570,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.plot:
         out["plot"] = replay.plot(rec, args.plot)["plot"]
     if args.video or args.frames:
-        show = args.progress or (sys.stderr.isatty() and not args.no_progress)
-
-        def frames_done(done: int, total: int, rate: float) -> None:
-            sys.stderr.write(f"\rmjflap replay: frame {done}/{total} ({rate:.1f} frames/s)"
-                             + ("\n" if done == total else ""))
-            sys.stderr.flush()
-
+        progress = Progress.of("replay", args)
         out["render"] = replay.render(rec, video=args.video, frames=args.frames,
                                       frame_dt=args.frame_dt, fps=args.fps,
                                       width=args.width, height=args.height,
                                       quality=args.quality,
-                                      progress=frames_done if show else None)
+                                      progress=progress.frames if progress.enabled else None)
     if args.json:
         print(json.dumps(out["verify"] if args.verify and not (args.export or args.plot
                                                                or args.video or args.frames)

@@ -257,6 +257,24 @@ class Progress:
     def __init__(self, command: str, enabled: bool) -> None:
         self.command, self.enabled = command, enabled
 
+    @classmethod
+    def of(cls, command: str, args: argparse.Namespace) -> Progress:
+        """Enabled by ``--progress``, or when stderr is a terminal unless ``--no-progress``.
+
+        Parameters
+        ----------
+        command : str
+            The subcommand.
+        args : argparse.Namespace
+            Its parsed options (``progress``, ``no_progress``).
+
+        Returns
+        -------
+        Progress
+            The command's progress printer.
+        """
+        return cls(command, args.progress or (sys.stderr.isatty() and not args.no_progress))
+
     def phase(self, what: str, run: Callable[[], object]):
         """Run ``run()`` between a start line and a ``done in X s`` line.
 
@@ -289,6 +307,20 @@ class Progress:
         if self.enabled:
             sys.stderr.write(f"mjflap {self.command}: {text}\n")
             sys.stderr.flush()
+
+    def frames(self, done: int, total: int, rate: float) -> None:
+        """Rendered frames so far (``mjflap.logs.replay.render(progress=...)``).
+
+        Parameters
+        ----------
+        done, total : int
+            Frames rendered and to render.
+        rate : float
+            Frames per second of wall time so far.
+        """
+        sys.stderr.write(f"\rmjflap {self.command}: frame {done}/{total} ({rate:.1f} "
+                         "frames/s)" + ("\n" if done == total else ""))
+        sys.stderr.flush()
 
     def bar(self, fraction: float) -> None:
         """The flight's progress bar (``Simulation.run(progress=...)``).

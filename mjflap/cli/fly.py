@@ -89,7 +89,7 @@ def cmd_fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
     from mjflap.sim.simulation import load_simulation
 
     trimmed = _fly_start(args)
-    progress = Progress("fly", args.progress or (sys.stderr.isatty() and not args.no_progress))
+    progress = Progress.of("fly", args)
     orbit = cache = None
     if trimmed:  # release from the periodic hover orbit (mjflap.flight.orbit)
         orbit, sim, delta, cache = _trimmed_simulation(args, progress, hooks.trim_model)
