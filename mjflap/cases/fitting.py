@@ -11,15 +11,38 @@ on the stacked, column-equilibrated design matrix — never an inverse of the
 normal matrix — and a rank-deficient design raises
 :class:`~mjflap.errors.RankDeficiencyError` naming the coefficients that the
 data cannot identify.
+
+Beyond the paper, opt-in (:class:`FitOptions`; eq 2.9 stays the default):
+
+* ``match_means``: the fit also reproduces each training case's cycle-mean
+  vertical force (force fit) and aerodynamic power (torque fit, eq 2.14).
+  By default as *equality constraints* (null-space method: the constraints
+  are solved exactly, to solver precision, and eq 2.9's least squares is
+  minimised over the coefficients that still satisfy them), because that
+  adds no tuning weight and leaves eq 2.9 untouched whenever its own fit
+  already matches the means. It needs independent constraints that leave
+  freedom: a constraint set whose rows are linearly dependent (SVD rank
+  below their count, e.g. more training cases than coefficients, or two
+  cases with the same kinematics but different means), or one that fixes
+  every coefficient, raises :class:`~mjflap.errors.RankDeficiencyError`
+  naming the constraints. With a ``mean_weight`` w the means are instead
+  *weighted* residual rows (any number of cases): a case's cycle-mean error,
+  in the units of its normalised sample residuals, counts w times as much as
+  the same error in every one of its samples would.
+* ``exact_rotation``: omega_z, domega_z (the wing's angular velocity and
+  acceleration about the feathering axis, eq 2.2) instead of dalpha, ddalpha
+  in the rc, am2, am3 and rd regressors (:mod:`mjflap.core.regressors`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from mjflap.cases.case import Case
+from mjflap.cases.lstsq import RANK_TOLERANCE, solve, solve_constrained
 from mjflap.core.coefficients import CoefficientSet, shape_scales
 from mjflap.core.regressors import (
     FORCE_TERMS,
@@ -28,9 +51,10 @@ from mjflap.core.regressors import (
     regressors,
     torque_matrix,
 )
-from mjflap.errors import InputError, RankDeficiencyError
+from mjflap.errors import InputError
 
 __all__ = [
+    "FitOptions",
     "RANK_TOLERANCE",
     "SAMPLES_PER_CYCLE",
     "FitResult",
@@ -40,11 +64,74 @@ __all__ = [
     "fit_cases",
     "prepare",
     "solve",
+    "solve_constrained",
 ]
 
 SAMPLES_PER_CYCLE = 1000
-#: singular values below this fraction of the largest count as zero
-RANK_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """How a CIQSM fit is made: eq 2.9 by default, options beyond the paper opt-in.
+
+    Parameters
+    ----------
+    match_means : bool, optional
+        Also match each training case's cycle-mean vertical force and power
+        (module docstring): equality constraints, or weighted rows with
+        ``mean_weight``.
+    mean_weight : float or None, optional
+        None: equality constraints; a positive number: the weight w of the
+        mean rows (needs ``match_means``).
+    exact_rotation : bool, optional
+        omega_z, domega_z instead of dalpha, ddalpha (the cases must be
+        from :func:`prepare` with the same flag).
+
+    Raises
+    ------
+    InputError
+        If ``mean_weight`` is given without ``match_means`` or is not a
+        positive finite number.
+    """
+
+    match_means: bool = False
+    mean_weight: float | None = None
+    exact_rotation: bool = False
+
+    def __post_init__(self) -> None:
+        w = self.mean_weight
+        if w is not None:
+            if not self.match_means:
+                raise InputError("fit: a mean weight needs match_means (--match-means)")
+            if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w)
+                                           and w > 0):
+                raise InputError(f"fit: the mean weight must be a positive number, got {w!r}")
+
+    @property
+    def paper(self) -> bool:
+        """True for eq 2.9 exactly (no option beyond the paper)."""
+        return not (self.match_means or self.exact_rotation)
+
+    def record(self) -> dict:
+        """The options as a JSON block (reports and ``meta["fit"]`` of a set).
+
+        Returns
+        -------
+        dict
+            ``method``, ``constraints`` (names of the matched means, empty
+            for eq 2.9), ``mean_weight``, ``exact_rotation`` and
+            ``beyond_paper``.
+        """
+        if not self.match_means:
+            method = "eq 2.9 least squares"
+        elif self.mean_weight is None:
+            method = "least squares with equality constraints (null-space method)"
+        else:
+            method = "weighted least squares (mean rows weighted)"
+        return {"method": method,
+                "constraints": ["mean_vertical_force", "mean_power"] if self.match_means else [],
+                "mean_weight": self.mean_weight, "exact_rotation": self.exact_rotation,
+                "beyond_paper": not self.paper}
 
 
 @dataclass(frozen=True)
@@ -85,6 +172,14 @@ class PreparedCase:
     first_cycle : int, optional
         The wingbeat of the original case (1-based) that :attr:`time` starts
         in (``skip_cycles + 1``).
+    exact_rotation : bool, optional
+        The regressors use omega_z, domega_z instead of dalpha, ddalpha
+        (:func:`prepare`).
+    paper_vertical : ndarray, shape (n, 9), optional
+        With ``exact_rotation``, :attr:`vertical` with the paper's dalpha,
+        ddalpha (what the BEM beside is judged with); None: :attr:`vertical`.
+    paper_power : ndarray, shape (n, 18), optional
+        Likewise for :attr:`power`.
     """
 
     name: str
@@ -100,6 +195,9 @@ class PreparedCase:
     case: Case
     samples_per_cycle: int = SAMPLES_PER_CYCLE
     first_cycle: int = 1
+    exact_rotation: bool = False
+    paper_vertical: np.ndarray | None = None
+    paper_power: np.ndarray | None = None
 
     @property
     def cycles(self) -> float:
@@ -150,6 +248,8 @@ class PreparedCase:
             force_design=self.force_design[rows], force_target=self.force_target[rows],
             torque_design=self.torque_design[rows], torque_target=self.torque_target[rows],
             vertical=self.vertical[cut], power=self.power[cut],
+            paper_vertical=None if self.paper_vertical is None else self.paper_vertical[cut],
+            paper_power=None if self.paper_power is None else self.paper_power[cut],
             vertical_truth=self.vertical_truth[cut], power_truth=self.power_truth[cut],
             case=self.case.take(keep))
 
@@ -178,6 +278,12 @@ class PreparedCase:
             starts.pop()
         return [self.window(a, min(a + spc, n), f"{self.name}#{self.first_cycle + k}")
                 for k, a in enumerate(starts)]
+
+    @property
+    def paper_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vertical, power) rows with the paper's regressors (dalpha, ddalpha)."""
+        return (self.vertical if self.paper_vertical is None else self.paper_vertical,
+                self.power if self.paper_power is None else self.paper_power)
 
     @property
     def mean_vertical(self) -> np.ndarray:
@@ -246,7 +352,8 @@ def check_finite(case: Case) -> None:
 
 
 def prepare(case: Case, *, skip_cycles: int = 0,
-            samples_per_cycle: int = SAMPLES_PER_CYCLE) -> PreparedCase:
+            samples_per_cycle: int = SAMPLES_PER_CYCLE,
+            exact_rotation: bool = False) -> PreparedCase:
     """Regressors and targets of a case (eq 2.9-2.13, §2.2).
 
     The case is resampled to ``samples_per_cycle`` points per wingbeat (linear
@@ -262,6 +369,9 @@ def prepare(case: Case, *, skip_cycles: int = 0,
         periodic case (:attr:`mjflap.cases.case.Case.periodic`), which has none.
     samples_per_cycle : int, optional
         Uniform samples per wingbeat.
+    exact_rotation : bool, optional
+        Beyond the paper: regressors with omega_z, domega_z instead of
+        dalpha, ddalpha (:mod:`mjflap.core.regressors`).
 
     Returns
     -------
@@ -292,27 +402,23 @@ def prepare(case: Case, *, skip_cycles: int = 0,
                          f"({case.source})")
     weights = StripWeights.from_planform(case.planform)
     scales = case.density * shape_scales(case.planform)
-    fs, ts, vs, ps, vert, tip = [], [], [], [], [], []
+    fs, ts, vs, ps, vert, tip, paper_vs, paper_ps = [], [], [], [], [], [], [], []
     for w in case.wings:
         moving = np.any(w.pivot_velocity != 0) or np.any(w.pivot_acceleration != 0)
-        kf, kt = regressors(w.angular_velocity, w.angular_acceleration, w.feathering_rate,
-                            w.feathering_acceleration, weights,
-                            w.pivot_velocity if moving else None,
-                            w.pivot_acceleration if moving else None)
-        k_t = torque_matrix(kf, kt)  # (N, 3, 18)
-        k_f = np.zeros((len(case.time), 3, 9))
-        k_f[:, :2] = kf
+        k_f, k_t = _wing_design(w, weights, moving, exact_rotation)
         rot_t = np.swapaxes(w.rotation, 1, 2)
         f_wing = np.einsum("nij,nj->ni", rot_t, w.force)
         m_wing = np.einsum("nij,nj->ni", rot_t, w.moment)
-        vertical_rows = np.einsum("j,nji->ni", case.vertical, w.rotation @ k_f)
-        power_rows = -np.einsum("nk,nki->ni", w.angular_velocity, k_t)
         tip.append(case.wing_length * np.hypot(w.angular_velocity[:, 0],
                                                w.angular_velocity[:, 1]))
         fs.append(_interp(t, case.time, np.concatenate([k_f, f_wing[:, :, None]], 2)))
         ts.append(_interp(t, case.time, np.concatenate([k_t, m_wing[:, :, None]], 2)))
-        vs.append(_interp(t, case.time, vertical_rows))
-        ps.append(_interp(t, case.time, power_rows))
+        vs.append(_interp(t, case.time, _vertical_rows(case, w, k_f)))
+        ps.append(_interp(t, case.time, _power_rows(w, k_t)))
+        if exact_rotation:  # the paper's regressors too, for the BEM beside
+            pf, pt = _wing_design(w, weights, moving, False)
+            paper_vs.append(_interp(t, case.time, _vertical_rows(case, w, pf)))
+            paper_ps.append(_interp(t, case.time, _power_rows(w, pt)))
         vert.append(_interp(t, case.time, w.force @ case.vertical))
     u_ref = float(np.mean(np.concatenate(tip)))
     norm_f = case.density * u_ref**2 * case.mean_chord**2
@@ -325,7 +431,33 @@ def prepare(case: Case, *, skip_cycles: int = 0,
         torque_design=t_all[:, :18] * scales[9:] / norm_t, torque_target=t_all[:, 18] / norm_t,
         vertical=sum(vs) * scales[:9], power=sum(ps) * scales[9:],
         vertical_truth=sum(vert), power_truth=_interp(t, case.time, case.power),
-        case=case, samples_per_cycle=samples_per_cycle, first_cycle=skip_cycles + 1)
+        case=case, samples_per_cycle=samples_per_cycle, first_cycle=skip_cycles + 1,
+        exact_rotation=bool(exact_rotation),
+        paper_vertical=sum(paper_vs) * scales[:9] if exact_rotation else None,
+        paper_power=sum(paper_ps) * scales[9:] if exact_rotation else None)
+
+
+def _wing_design(w, weights: StripWeights, moving: bool, exact_rotation: bool
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """k_f (N, 3, 9) and k_t (N, 3, 18) of one wing record, wing frame."""
+    kf, kt = regressors(w.angular_velocity, w.angular_acceleration, w.feathering_rate,
+                        w.feathering_acceleration, weights,
+                        w.pivot_velocity if moving else None,
+                        w.pivot_acceleration if moving else None,
+                        exact_rotation=exact_rotation)
+    k_f = np.zeros((len(kf), 3, 9))
+    k_f[:, :2] = kf
+    return k_f, torque_matrix(kf, kt)
+
+
+def _vertical_rows(case: Case, w, k_f: np.ndarray) -> np.ndarray:
+    """(N, 9) rows of the wing's vertical force (global frame)."""
+    return np.einsum("j,nji->ni", case.vertical, w.rotation @ k_f)
+
+
+def _power_rows(w, k_t: np.ndarray) -> np.ndarray:
+    """(N, 18) rows of the wing's aerodynamic power, eq 2.14 (P = -omega . T)."""
+    return -np.einsum("nk,nki->ni", w.angular_velocity, k_t)
 
 
 @dataclass(frozen=True)
@@ -344,6 +476,13 @@ class FitResult:
         Condition number of the column-equilibrated force design.
     torque_condition : float
         Condition number of the column-equilibrated torque design.
+    options : FitOptions, optional
+        How the fit was made.
+    constraints : dict, optional
+        With ``options.match_means``: per fit (``force``: mean vertical
+        force, ``torque``: mean power) the constraint count, rank and
+        condition number and the largest relative mismatch of a training
+        case's mean after the fit (:func:`solve_constrained`).
     """
 
     nondimensional: np.ndarray
@@ -351,70 +490,95 @@ class FitResult:
     torque_residual_rms: float
     force_condition: float
     torque_condition: float
+    options: FitOptions = FitOptions()
+    constraints: dict = field(default_factory=dict)
+
+    def record(self) -> dict:
+        """The fit's options and constraint diagnostics as one JSON block.
+
+        Returns
+        -------
+        dict
+            :meth:`FitOptions.record` plus ``constraint_diagnostics`` when
+            means were matched.
+        """
+        out = self.options.record()
+        if self.constraints:
+            out["constraint_diagnostics"] = self.constraints
+        return out
 
 
-def solve(design: np.ndarray, target: np.ndarray, names: tuple[str, ...]
-          ) -> tuple[np.ndarray, float, float]:
-    """Stable least squares with column equilibration and rank check.
-
-    Returns (coefficients, RMS residual, condition number of the equilibrated
-    design); raises RankDeficiencyError naming unidentifiable coefficients.
-    """
-    if not np.all(np.isfinite(design)) or not np.all(np.isfinite(target)):
-        raise InputError("fit: non-finite regressors or targets (NaN/inf in the input data)")
-    norms = np.linalg.norm(design, axis=0)
-    zero = norms <= RANK_TOLERANCE * max(float(norms.max()), 1e-300)
-    scaled = design / np.where(zero, 1.0, norms)
-    _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
-    small = sv <= RANK_TOLERANCE * sv[0]
-    if np.any(zero) or np.any(small):
-        null = vt[small]
-        weak = set(np.flatnonzero(zero))
-        for v in null:
-            weak |= set(np.flatnonzero(np.abs(v) > 0.1))
-        bad = tuple(names[i] for i in sorted(weak))
-        raise RankDeficiencyError(
-            f"fit is rank-deficient (rank {int(np.sum(~small))} of "
-            f"{len(names)}): the data cannot identify {', '.join(bad)} "
-            "(e.g. kinematics without wing rotation cannot identify the rotational terms)",
-            bad)
-    coef, *_ = np.linalg.lstsq(scaled, target, rcond=None)
-    coef = coef / norms
-    resid = float(np.sqrt(np.mean((design @ coef - target) ** 2)))
-    return coef, resid, float(sv[0] / sv[-1])
+def _mean_rows(prepared: list[PreparedCase], torque: bool, weight: float | None):
+    """Mean constraints of the cases: rows, values, names and (weighted form)
+    row weights that count a mean error like the same error in each sample."""
+    rows, values, names, weights = [], [], [], []
+    for p in prepared:
+        series = p.power_truth if torque else p.vertical_truth
+        rows.append(p.mean_power if torque else p.mean_vertical)
+        values.append(float(series.mean()))
+        names.append(f"{'mean_power' if torque else 'mean_vertical_force'}[{p.name}]")
+        if weight is not None:
+            t = p.torque_target if torque else p.force_target
+            scale = math.sqrt(float(np.mean(t**2))) / max(
+                math.sqrt(float(np.mean(series**2))), 1e-300)
+            weights.append(math.sqrt(weight * len(t)) * scale)
+    return (np.array(rows), np.array(values), tuple(names),
+            None if weight is None else np.array(weights))
 
 
-def fit(prepared: list[PreparedCase]) -> FitResult:
+def fit(prepared: list[PreparedCase], options: FitOptions | None = None) -> FitResult:
     """Least-squares dimensionless coefficients from prepared cases (eq 2.10, 2.13).
 
     Parameters
     ----------
     prepared : list of PreparedCase
         The cases, stacked.
+    options : FitOptions or None, optional
+        Default eq 2.9 exactly; beyond the paper, mean constraints and exact
+        rotation (the cases' ``exact_rotation`` must agree with it).
 
     Returns
     -------
     FitResult
-        Coefficients and residual diagnostics.
+        Coefficients, residual diagnostics and, with mean constraints, their
+        diagnostics.
 
     Raises
     ------
     InputError
-        If no case is given or the data are not finite.
+        If no case is given, the data are not finite, or a case was prepared
+        with another ``exact_rotation`` than the options say.
     RankDeficiencyError
-        If the data cannot identify some coefficients (named).
+        If the data cannot identify some coefficients, or the mean
+        constraints are rank-deficient (named).
     """
+    options = options or FitOptions(exact_rotation=bool(prepared and
+                                                        prepared[0].exact_rotation))
     if not prepared:
         raise InputError("fit: no cases given")
-    cf, rf, kf = solve(np.concatenate([p.force_design for p in prepared]),
-                       np.concatenate([p.force_target for p in prepared]), FORCE_TERMS)
-    ct, rt, kt = solve(np.concatenate([p.torque_design for p in prepared]),
-                       np.concatenate([p.torque_target for p in prepared]), TORQUE_TERMS)
-    return FitResult(np.concatenate([cf, ct]), rf, rt, kf, kt)
+    other = [p.name for p in prepared if p.exact_rotation != options.exact_rotation]
+    if other:
+        raise InputError(f"fit: case(s) {', '.join(other)} were prepared with exact_rotation="
+                         f"{not options.exact_rotation}, the fit asks for "
+                         f"{options.exact_rotation}")
+    fd = np.concatenate([p.force_design for p in prepared])
+    ft = np.concatenate([p.force_target for p in prepared])
+    td = np.concatenate([p.torque_design for p in prepared])
+    tt = np.concatenate([p.torque_target for p in prepared])
+    if not options.match_means:
+        cf, rf, kf = solve(fd, ft, FORCE_TERMS)
+        ct, rt, kt = solve(td, tt, TORQUE_TERMS)
+        return FitResult(np.concatenate([cf, ct]), rf, rt, kf, kt, options)
+    diag = {}
+    cf, rf, kf, diag["force"] = solve_constrained(
+        fd, ft, FORCE_TERMS, *_mean_rows(prepared, False, options.mean_weight))
+    ct, rt, kt, diag["torque"] = solve_constrained(
+        td, tt, TORQUE_TERMS, *_mean_rows(prepared, True, options.mean_weight))
+    return FitResult(np.concatenate([cf, ct]), rf, rt, kf, kt, options, diag)
 
 
-def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm"
-              ) -> CoefficientSet:
+def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm",
+              options: FitOptions | None = None) -> CoefficientSet:
     """Fit a CIQSM coefficient set to cases (eq 2.9-2.13).
 
     Parameters
@@ -425,27 +589,34 @@ def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm"
         Wingbeats dropped at the start of every case.
     name : str, optional
         Name of the set.
+    options : FitOptions or None, optional
+        Default eq 2.9; beyond the paper, mean constraints and exact rotation.
 
     Returns
     -------
     CoefficientSet
         ``kind="ciqsm"``, dimensional for the first case's planform and
-        density; ``meta`` records the cases, residuals and condition numbers.
+        density, ``exact_rotation`` as the options say; ``meta`` records
+        the cases, residuals, condition numbers and, under ``fit``, the
+        options (:meth:`FitResult.record`).
 
     Raises
     ------
     InputError
         If a case is bad.
     RankDeficiencyError
-        If the cases cannot identify some coefficients.
+        If the cases cannot identify some coefficients, or the mean
+        constraints are rank-deficient.
     """
-    prepared = [prepare(c, skip_cycles=skip_cycles) for c in cases]
-    res = fit(prepared)
+    options = options or FitOptions()
+    prepared = [prepare(c, skip_cycles=skip_cycles, exact_rotation=options.exact_rotation)
+                for c in cases]
+    res = fit(prepared, options)
     ref = cases[0]
     values = res.nondimensional * ref.density * shape_scales(ref.planform)
     return CoefficientSet(
         name=name, kind="ciqsm", force=values[:9], torque=values[9:], density=ref.density,
-        planform=ref.planform,
+        planform=ref.planform, exact_rotation=options.exact_rotation,
         meta={"source_cases": [c.name for c in cases], "skip_cycles": skip_cycles,
               "samples_per_cycle": SAMPLES_PER_CYCLE,
               "normalisation": "force / (rho U^2 c_m^2), torque / (rho U^2 c_m^3)",
@@ -453,4 +624,5 @@ def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm"
               "torque_residual_rms_normalised": res.torque_residual_rms,
               "force_condition": res.force_condition,
               "torque_condition": res.torque_condition,
-              "reference_wing_length": ref.wing_length, "reference_mean_chord": ref.mean_chord})
+              "reference_wing_length": ref.wing_length, "reference_mean_chord": ref.mean_chord,
+              "fit": res.record()})

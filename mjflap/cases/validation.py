@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from mjflap.cases.case import Case
-from mjflap.cases.fitting import PreparedCase, fit
+from mjflap.cases.fitting import FitOptions, PreparedCase, fit
 from mjflap.cases.loading import load_case
 from mjflap.cases.wabbit import BUILTIN_CASES, builtin_case
 from mjflap.core.coefficients import CoefficientSet, bem
@@ -133,7 +133,7 @@ class CaseScore:
         return (self.mean_power - self.mean_power_truth) / abs(self.mean_power_truth)
 
 
-def score_case(p: PreparedCase, nondimensional: np.ndarray) -> CaseScore:
+def score_case(p: PreparedCase, nondimensional: np.ndarray, paper: bool = False) -> CaseScore:
     """Predict one prepared case with dimensionless coefficients.
 
     Parameters
@@ -142,14 +142,19 @@ def score_case(p: PreparedCase, nondimensional: np.ndarray) -> CaseScore:
         The case.
     nondimensional : ndarray, shape (27,)
         Dimensionless l_f (9) and l_t (18).
+    paper : bool, optional
+        Use the paper's regressors (dalpha, ddalpha) even for a case prepared
+        with exact rotation (:attr:`~mjflap.cases.fitting.PreparedCase.paper_rows`:
+        how the BEM is judged).
 
     Returns
     -------
     CaseScore
         Cycle means and eq 2.15b PCCs of vertical force [N] and power [W].
     """
-    vert = p.vertical @ nondimensional[:9]
-    power = p.power @ nondimensional[9:]
+    v_rows, p_rows = p.paper_rows if paper else (p.vertical, p.power)
+    vert = v_rows @ nondimensional[:9]
+    power = p_rows @ nondimensional[9:]
     return CaseScore(p.name, float(vert.mean()), float(p.vertical_truth.mean()),
                      float(power.mean()), float(p.power_truth.mean()),
                      pcc(vert, p.vertical_truth), pcc(power, p.power_truth),
@@ -225,8 +230,8 @@ def bem_nondimensional(p: PreparedCase) -> np.ndarray:
     return cs.nondimensional
 
 
-def validate(fit_cases: list[PreparedCase], predict_cases: list[PreparedCase] | None = None
-             ) -> dict:
+def validate(fit_cases: list[PreparedCase], predict_cases: list[PreparedCase] | None = None,
+             options: FitOptions | None = None) -> dict:
     """Fit the CIQSM on some cases and judge it and the BEM on others (§2.4).
 
     Parameters
@@ -235,24 +240,42 @@ def validate(fit_cases: list[PreparedCase], predict_cases: list[PreparedCase] | 
         The cases fitted (eq 2.9-2.13).
     predict_cases : list of PreparedCase or None, optional
         The cases judged (eq 2.15); default the fit cases.
+    options : FitOptions or None, optional
+        Fit options (default eq 2.9; with ``exact_rotation`` every case must
+        be prepared that way).
 
     Returns
     -------
     dict
         ``{"ciqsm": summary, "bem": summary}`` (:func:`summary`); the CIQSM
-        block adds ``fit_cases`` and the 27 dimensionless ``coefficients``.
+        block adds ``fit_cases``, the 27 dimensionless ``coefficients`` and
+        ``fit`` (the options and, with mean constraints, their diagnostics).
     """
     judged = predict_cases or fit_cases
     check_unique_names(fit_cases, "--fit")
     check_unique_names(judged, "--predict")
-    res = fit(fit_cases)
+    options = _options(options, fit_cases + list(judged))
+    res = fit(fit_cases, options)
     ciqsm = [score_case(p, res.nondimensional) for p in judged]
-    base = [score_case(p, bem_nondimensional(p)) for p in judged]
+    base = [score_case(p, bem_nondimensional(p), paper=True) for p in judged]
     out = {"mode": "fit", "ciqsm": summary(ciqsm), "bem": summary(base)}
     out["ciqsm"]["fit_cases"] = [p.name for p in fit_cases]
     out["ciqsm"]["fitted"] = {p.name: coverage(p) for p in fit_cases}
     out["ciqsm"]["coefficients"] = res.nondimensional.tolist()
+    out["ciqsm"]["fit"] = res.record()
     return out
+
+
+def _options(options: FitOptions | None, cases: list[PreparedCase]) -> FitOptions:
+    """The fit options, checked against how the cases were prepared (the
+    judged cases' regressors must be those of the fit)."""
+    options = options or FitOptions(exact_rotation=bool(cases and cases[0].exact_rotation))
+    other = [p.name for p in cases if p.exact_rotation != options.exact_rotation]
+    if other:
+        raise InputError(f"case(s) {', '.join(other)} were prepared with exact_rotation="
+                         f"{not options.exact_rotation}, the fit uses "
+                         f"{options.exact_rotation}")
+    return options
 
 
 def check_unique_names(cases: list[PreparedCase], option: str) -> None:
@@ -300,24 +323,37 @@ def judge(coeffs: CoefficientSet, cases: list[PreparedCase]) -> dict:
         ``kind``), lists the cases it was fitted to as recorded in its
         ``meta`` (``fit_cases``, empty if unknown), flags the judged cases
         among them (``judged_fit_cases``: not held out) and holds its 27
-        dimensionless ``coefficients``.
+        dimensionless ``coefficients``, its ``exact_rotation`` and its fit
+        options as recorded (``fit``, empty if unknown).
+
+    Raises
+    ------
+    InputError
+        If no case is given, two share a name, or a case was prepared with
+        another ``exact_rotation`` than the set's.
     """
     if not cases:
         raise InputError("--coeffs: no cases to judge (give --predict CASE ...)")
     check_unique_names(cases, "--predict")
+    other = [p.name for p in cases if p.exact_rotation != coeffs.exact_rotation]
+    if other:
+        raise InputError(f"--coeffs: set {coeffs.name!r} has exact_rotation="
+                         f"{coeffs.exact_rotation} but case(s) {', '.join(other)} were prepared "
+                         f"with {not coeffs.exact_rotation}")
     nd = coeffs.nondimensional
     scores = [score_case(p, nd) for p in cases]
-    base = [score_case(p, bem_nondimensional(p)) for p in cases]
+    base = [score_case(p, bem_nondimensional(p), paper=True) for p in cases]
     trained = [str(c) for c in coeffs.meta.get("source_cases", [])]
     out = {"mode": "coeffs", "ciqsm": summary(scores), "bem": summary(base)}
     out["ciqsm"].update({
         "coefficient_set": coeffs.name, "kind": coeffs.kind, "fit_cases": trained,
         "judged_fit_cases": [p.name for p in cases if p.name in trained],
-        "coefficients": nd.tolist()})
+        "coefficients": nd.tolist(), "exact_rotation": coeffs.exact_rotation,
+        "fit": coeffs.meta.get("fit", {})})
     return out
 
 
-def leave_one_out(cases: list[PreparedCase]) -> dict:
+def leave_one_out(cases: list[PreparedCase], options: FitOptions | None = None) -> dict:
     """Fit on all cases but one, judge the one held out, for each (§2.4, eq 2.15).
 
     Parameters
@@ -325,6 +361,8 @@ def leave_one_out(cases: list[PreparedCase]) -> dict:
     cases : list of PreparedCase
         At least two cases (or wingbeats of cases,
         :meth:`~mjflap.cases.fitting.PreparedCase.split_cycles`).
+    options : FitOptions or None, optional
+        Fit options of every fold (default eq 2.9).
 
     Returns
     -------
@@ -332,10 +370,12 @@ def leave_one_out(cases: list[PreparedCase]) -> dict:
         ``{"mode": "leave-one-out", "ciqsm": ..., "bem": ...}``: the CIQSM
         block is :func:`summary` over the held-out predictions, each per-case
         block adding the ``fit_cases`` of its fold and their ``fitted``
-        windows; a fold whose training cases cannot identify the
-        coefficients holds ``error`` instead of numbers and is left out of
-        the means (``failed_folds`` counts them). The BEM block judges every
-        case (it fits nothing).
+        windows (and, with mean constraints, the fold's constraint
+        diagnostics under ``constraints``); a fold whose training cases
+        cannot identify the coefficients (or whose mean constraints are
+        rank-deficient) holds ``error`` instead of numbers and is left out
+        of the means (``failed_folds`` counts them). ``fit`` records the
+        options. The BEM block judges every case (it fits nothing).
 
     Raises
     ------
@@ -346,19 +386,22 @@ def leave_one_out(cases: list[PreparedCase]) -> dict:
         raise InputError(f"--leave-one-out needs at least 2 cases (or wingbeats), got "
                          f"{len(cases)}")
     check_unique_names(cases, "--leave-one-out")
+    options = _options(options, cases)
     scores, folds, failed = [], {}, {}
     for i, held in enumerate(cases):
         train = cases[:i] + cases[i + 1:]
         folds[held.name] = {"fit_cases": [p.name for p in train],
                             "fitted": {p.name: coverage(p) for p in train}}
         try:
-            res = fit(train)
+            res = fit(train, options)
         except RankDeficiencyError as exc:
             failed[held.name] = str(exc)
             continue
+        if res.constraints:
+            folds[held.name]["constraints"] = res.constraints
         scores.append(score_case(held, res.nondimensional))
     out = {"mode": "leave-one-out", "ciqsm": summary(scores),
-           "bem": summary([score_case(p, bem_nondimensional(p)) for p in cases])}
+           "bem": summary([score_case(p, bem_nondimensional(p), paper=True) for p in cases])}
     blocks = out["ciqsm"]["cases"]
     for p in cases:
         block = blocks.get(p.name) or {"error": failed[p.name], **coverage(p)}
@@ -366,6 +409,7 @@ def leave_one_out(cases: list[PreparedCase]) -> dict:
     out["ciqsm"]["cases"] = {p.name: blocks[p.name] for p in cases}
     out["ciqsm"]["folds"] = len(cases)
     out["ciqsm"]["failed_folds"] = len(failed)
+    out["ciqsm"]["fit"] = options.record()
     return out
 
 

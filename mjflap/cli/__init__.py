@@ -30,11 +30,31 @@ from mjflap.constants import AIR_DENSITY
 from mjflap.errors import InputError, MjflapError
 
 
-def _cases(specs: Sequence[str], skip_cycles: int):
+def _cases(specs: Sequence[str], skip_cycles: int, exact_rotation: bool = False):
     from mjflap.cases.fitting import prepare
     from mjflap.cases.validation import resolve_case
 
-    return [prepare(resolve_case(s), skip_cycles=skip_cycles) for s in specs]
+    return [prepare(resolve_case(s), skip_cycles=skip_cycles, exact_rotation=exact_rotation)
+            for s in specs]
+
+
+def _fit_options(args: argparse.Namespace, mode: str):
+    """The validate fit options beyond the paper (--match-means[-weight], --exact-rotation)."""
+    from mjflap.cases.fitting import FitOptions
+
+    weight = args.match_means_weight
+    if weight is not None:
+        try:
+            weight = float(weight)
+        except ValueError:
+            raise InputError(f"--match-means-weight expects a positive number, got "
+                             f"{args.match_means_weight!r}") from None
+    match = args.match_means or weight is not None
+    if match and (mode == "--coeffs" or args.subsample):
+        raise InputError("--match-means goes with --fit or --leave-one-out (not --coeffs or "
+                         "--subsample)")
+    return FitOptions(match_means=match, mean_weight=weight,
+                      exact_rotation=args.exact_rotation)
 
 
 def _count(text: str, option: str, minimum: int) -> int:
@@ -77,19 +97,22 @@ def cmd_validate(args: argparse.Namespace) -> int:
         except ValueError:
             raise InputError("--subsample expects comma-separated integer subset sizes "
                              f"K1,K2,..., got {args.subsample!r}") from None
+    options = _fit_options(args, mode)
+    exact = options.exact_rotation
     if mode == "--coeffs":
         out = _validate_coeffs(args, skip)
     elif mode == "--leave-one-out":
-        units = _cases(args.leave_one_out, skip)
+        units = _cases(args.leave_one_out, skip, exact)
         if args.per_cycle:
             units = [c for p in units for c in p.split_cycles()]
-        out = validation.leave_one_out(units)
+        out = validation.leave_one_out(units, options)
         out["units"] = "wingbeat" if args.per_cycle else "case"
     elif sizes is not None:
-        fit = _cases(args.fit, skip)
+        fit = _cases(args.fit, skip, exact)
         validation.check_unique_names(fit, "--fit")
         res = validation.subsample(fit, sizes, trials, seed=args.seed)
         out = {"mode": "subsample", "subsampling": res.quartiles(), "trials": trials,
+               "fit": options.record(),
                "seed": args.seed, "cases": {p.name: validation.coverage(p) for p in fit},
                "bem": res.bem,
                "quartiles": "q25, median, q75: 25th, 50th, 75th percentile over the trials "
@@ -105,9 +128,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
             validation.plot_subsampling(res, args.plot)
             out["plot"] = args.plot
     else:
-        fit = _cases(args.fit, skip)
-        predict = _cases(args.predict, skip) if args.predict else None
-        out = validation.validate(fit, predict)
+        fit = _cases(args.fit, skip, exact)
+        predict = _cases(args.predict, skip, exact) if args.predict else None
+        out = validation.validate(fit, predict, options)
     out = validation.json_ready(out)
     if args.json:
         print(json.dumps(out, indent=1))
@@ -128,7 +151,10 @@ def _validate_coeffs(args: argparse.Namespace, skip: int) -> dict:
         raise InputError("--coeffs bem: the BEM is judged beside every set already; give a "
                          "CIQSM set (built-in name or file)")
     cs = coefficients.load(args.coeffs)
-    out = validation.judge(cs, _cases(args.predict, skip))
+    if args.exact_rotation and not cs.exact_rotation:
+        raise InputError(f"--exact-rotation: set {args.coeffs!r} was not fitted with exact "
+                         "rotation (a set is judged the way it was fitted; drop the option)")
+    out = validation.judge(cs, _cases(args.predict, skip, cs.exact_rotation))
     out["ciqsm"]["coefficient_file"] = args.coeffs
     return out
 
@@ -137,6 +163,11 @@ def _print_validation(out: dict) -> None:
     def num(v, fmt: str) -> str:
         return "n/a" if v is None else format(v, fmt)
 
+    fit = out.get("fit") or out.get("ciqsm", {}).get("fit") or {}
+    if fit.get("beyond_paper"):
+        print(f"fit beyond the paper: {fit['method']}"
+              + (f" on {', '.join(fit['constraints'])}" if fit["constraints"] else "")
+              + (", exact rotation (omega_z, domega_z)" if fit["exact_rotation"] else ""))
     if "subsampling" in out:
         for k, q in out["subsampling"].items():
             parts = [f"{m} median {v['median']:.4f} [{v['q25']:.4f}, {v['q75']:.4f}]"
@@ -687,6 +718,17 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--seed", type=int, default=0, help="random seed of the --subsample "
                    "trials (default 0; the same seed gives the same subsets)")
     v.add_argument("--plot", help="histogram PNG for --subsample (fig 9)")
+    v.add_argument("--match-means", action="store_true", help="beyond the paper (eq 2.9 "
+                   "fits instantaneous loads only): also match each training case's "
+                   "cycle-mean vertical force and power exactly (equality constraints; needs "
+                   "independent constraints, fewer than the coefficients)")
+    v.add_argument("--match-means-weight", metavar="W", help="beyond the paper: match the "
+                   "means as weighted rows instead (W > 0; W = 1 counts a case's mean error "
+                   "like the same error in each of its samples); any number of cases")
+    v.add_argument("--exact-rotation", action="store_true", help="beyond the paper: "
+                   "feathering-axis angular velocity and acceleration (omega_z, domega_z) "
+                   "instead of dalpha, ddalpha in the rc, am and rd terms (with --coeffs the "
+                   "set's own choice is used)")
     v.add_argument("--json", action="store_true", help="print the result as JSON")
     v.set_defaults(func=cmd_validate)
 

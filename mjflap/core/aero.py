@@ -168,13 +168,15 @@ def evaluate(
     -------
     AeroResult
         Force and torque about the pivot in the global frame [N, N m], power
-        [W], with the eq 2.3 split.
+        [W], with the eq 2.3 split. With ``coeffs.exact_rotation`` the
+        feathering rate and acceleration are not used: the z (feathering-axis)
+        components of the angular velocity and acceleration take their place.
     """
     w = weights or coeffs.strip_weights
     force_terms, torque_terms, power_terms, force, torque, power = loads(
         rotation, angular_velocity, angular_acceleration, feathering_rate,
         feathering_acceleration, w, coeffs.force, coeffs.torque[:9], coeffs.torque[9:],
-        pivot_velocity, pivot_acceleration)
+        pivot_velocity, pivot_acceleration, exact_rotation=coeffs.exact_rotation)
     return AeroResult(force, torque, power, force_terms, torque_terms, power_terms)
 
 
@@ -198,7 +200,9 @@ def evaluate_state(coeffs: CoefficientSet, state: KinematicState,
     Returns
     -------
     AeroResult
-        Global frame [N, N m, W], eq 2.7, 2.13, 2.14.
+        Global frame [N, N m, W], eq 2.7, 2.13, 2.14 (with
+        ``coeffs.exact_rotation``, omega_z and domega_z as the feathering rate
+        and acceleration).
     """
     d = None
     if mirror is not None:
@@ -209,7 +213,7 @@ def evaluate_state(coeffs: CoefficientSet, state: KinematicState,
     out = still_air_loads_from_angles(
         state.theta_sp, np.array(state.angles, float), np.array(state.rates, float),
         np.array(state.accelerations, float), coeffs.force, coeffs.torque[:9],
-        coeffs.torque[9:], d)
+        coeffs.torque[9:], d, exact_rotation=coeffs.exact_rotation)
     force_terms, torque_terms, power_terms, force, torque, power = out
     return AeroResult(force, torque, power, force_terms, torque_terms, power_terms)
 

@@ -44,7 +44,11 @@ __all__ = [
 ]
 
 FORMAT = "mjflap-coefficients"
-FORMAT_VERSION = 1
+#: newest file version read and written: 2 adds ``exact_rotation`` (a set
+#: with ``exact_rotation`` true is written as version 2, any other as version 1,
+#: so that older readers, which ignore unknown keys, refuse only the files they
+#: would evaluate wrongly); a version-1 file loads with ``exact_rotation`` false
+FORMAT_VERSION = 2
 
 
 # --------------------------------------------------------------------------
@@ -255,7 +259,15 @@ class CoefficientSet:
     planform : Planform
         The wing the set applies to.
     meta : dict, optional
-        Provenance (source cases, residuals, ...), JSON-serialisable.
+        Provenance (source cases, residuals, ...), JSON-serialisable; a fit
+        records its options under ``meta["fit"]``
+        (:func:`mjflap.cases.fitting.fit_cases`).
+    exact_rotation : bool, optional
+        Beyond the paper: the rc, am2, am3 and rd regressors use the wing's
+        angular velocity and acceleration about the feathering axis (omega_z,
+        domega_z of eq 2.2) instead of the feathering rate and acceleration
+        (dalpha, ddalpha of eq 2.1, the paper's choice and the default);
+        :mod:`mjflap.core.regressors`. A set is evaluated the way it was fitted.
 
     Raises
     ------
@@ -271,6 +283,7 @@ class CoefficientSet:
     density: float
     planform: Planform
     meta: dict = field(default_factory=dict)
+    exact_rotation: bool = False
 
     def __post_init__(self) -> None:
         f = np.asarray(self.force, float)
@@ -286,8 +299,12 @@ class CoefficientSet:
         if not (math.isfinite(self.density) and self.density > 0):
             raise InputError(f"coefficient set {self.name!r}: density must be > 0, got "
                              f"{self.density!r}")
+        if not isinstance(self.exact_rotation, (bool, np.bool_)):
+            raise InputError(f"coefficient set {self.name!r}: exact_rotation must be true or "
+                             f"false, got {self.exact_rotation!r}")
         object.__setattr__(self, "force", f)
         object.__setattr__(self, "torque", t)
+        object.__setattr__(self, "exact_rotation", bool(self.exact_rotation))
 
     @cached_property
     def strip_weights(self) -> StripWeights:
@@ -328,7 +345,8 @@ class CoefficientSet:
         Returns
         -------
         dict
-            ``format``, ``version``, name, kind, units, density, the named
+            ``format``, ``version`` (2 with ``exact_rotation`` true, else 1),
+            name, kind, ``exact_rotation``, units, density, the named
             force/torque coefficients, their dimensionless values, the
             planform (:meth:`~mjflap.core.wing.Planform.description`: strips
             [m], and the station table of a wing given as one) and ``meta``.
@@ -337,9 +355,10 @@ class CoefficientSet:
         nd = self.nondimensional
         return {
             "format": FORMAT,
-            "version": FORMAT_VERSION,
+            "version": FORMAT_VERSION if self.exact_rotation else 1,
             "name": self.name,
             "kind": self.kind,
+            "exact_rotation": self.exact_rotation,
             "units": {
                 "force": "N per unit of the eq 2.6 regressor (SI)",
                 "torque": "N m per unit of the eq 2.12 regressor (SI)",
@@ -395,7 +414,8 @@ class CoefficientSet:
         ------
         InputError
             Naming the missing or non-numeric field, a wrong ``format`` or a
-            newer ``version``, or a ``nondimensional`` entry that is missing,
+            newer ``version``, an ``exact_rotation`` that is not a boolean (or
+            true in a version-1 file), or a ``nondimensional`` entry that is missing,
             not finite or disagrees with its SI coefficient divided by density
             x shape integral (both values named).
         """
@@ -422,10 +442,17 @@ class CoefficientSet:
         torque = [number(tc, n, "torque_coefficients.") for n in TORQUE_TERMS]
         planform = Planform.from_description(need(d, "planform", ""),
                                              f"{origin}: field 'planform'")
+        exact = d.get("exact_rotation", False)
+        if not isinstance(exact, bool):
+            raise InputError(f"{origin}: field 'exact_rotation' must be true or false, got "
+                             f"{exact!r}")
+        if exact and d["version"] < 2:
+            raise InputError(f"{origin}: field 'exact_rotation' is true but field 'version' is "
+                             f"{d['version']!r}; exact rotation needs version 2")
         cs = cls(name=d.get("name", Path(origin).stem), kind=need(d, "kind", ""),
                  force=np.array(force), torque=np.array(torque),
                  density=number(d, "density_kg_m3", ""), planform=planform,
-                 meta=d.get("meta", {}))
+                 meta=d.get("meta", {}), exact_rotation=exact)
         _check_nondimensional(cs, d, origin)
         return cs
 

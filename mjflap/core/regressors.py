@@ -20,6 +20,14 @@ am3    ddalpha                                       normal y
 rd     dalpha |dalpha|                               normal y
 =====  ===========================================  ==========
 
+dalpha, ddalpha are the feathering rate and acceleration of eq 2.1 by default
+(the paper's choice). Beyond the paper, ``exact_rotation`` (the batch
+functions here; :attr:`mjflap.core.coefficients.CoefficientSet.exact_rotation`)
+uses instead the wing's angular velocity and acceleration about the feathering
+(span, z) axis, omega_z = dalpha - dphi sin(theta) and its derivative
+domega_z = ddalpha - ddphi sin(theta) - dphi dtheta cos(theta) (eq 2.2): the
+two agree when the wing does not deviate from the stroke plane (theta = 0).
+
 v = (v_x, v_y) is the eq 2.2 velocity of the feathering axis per unit radius,
 (omega_y, -omega_x); a_y = -domega_x + omega_y omega_z its normal acceleration
 per unit radius; AoA = atan2(|v_y|, |v_x|) in [0, pi/2]; e_D = -v/|v|; e_L is
@@ -278,6 +286,7 @@ def regressors(
     weights: StripWeights,
     pivot_velocity: np.ndarray | None = None,
     pivot_acceleration: np.ndarray | None = None,
+    exact_rotation: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Force and translational-torque regressor kernels k_f (eq 2.7) and k_t (eq 2.13).
 
@@ -294,6 +303,10 @@ def regressors(
     pivot_acceleration : ndarray, shape (N, 3), optional
         Pivot acceleration, wing frame [m/s^2]. Both None: the pivot is at rest
         in still air (the exact lumped forms of eq 2.6).
+    exact_rotation : bool, optional
+        Beyond the paper: use omega_z and domega_z (the z columns of the
+        angular velocity and acceleration) instead of the feathering rate and
+        acceleration, which are then ignored (module docstring).
 
     Returns
     -------
@@ -311,9 +324,10 @@ def regressors(
         pivot_acceleration, float)
     kf = np.empty((n, 2, 9))
     kt = np.empty((n, 2, 9))
-    _batch(omega, np.ascontiguousarray(angular_acceleration, float),
-           np.ascontiguousarray(feathering_rate, float),
-           np.ascontiguousarray(feathering_acceleration, float), vel, acc, weights.r,
+    domega = np.ascontiguousarray(angular_acceleration, float)
+    dalpha, ddalpha = _rotation_rates(omega, domega, feathering_rate, feathering_acceleration,
+                                      exact_rotation)
+    _batch(omega, domega, dalpha, ddalpha, vel, acc, weights.r,
            weights.a_force, weights.a_torque, weights.b_force, weights.b_torque, still, kf, kt)
     return kf, kt
 
@@ -477,10 +491,11 @@ def _loads(rot, omega, domega, dalpha, ddalpha, vel, acc, r, aw, at, bw, bt, sti
 @njit(_nrt=False)
 def _loads_eq21(theta_sp, sin, cos, rates, accs, lf, ltt, lrt, kf, kt, rot, omega, domega,
                 fscale, tscale, pscale, force_terms, torque_terms, power_terms, force, torque,
-                power):
+                power, exact):
     """:func:`_loads` in still air straight from the sines and cosines (3, N) of the
     eq 2.1 angles (vectorised by numpy outside), their rates and accelerations:
-    T_w-g, omega and domega per sample in scratch (rot (3, 3), omega, domega (3,))."""
+    T_w-g, omega and domega per sample in scratch (rot (3, 3), omega, domega (3,));
+    exact: omega_z, domega_z as the feathering rate and acceleration."""
     csp, ssp = math.cos(theta_sp), math.sin(theta_sp)
     lf9, lt9, lr9 = _nine(lf), _nine(ltt), _nine(lrt)
     fs = (fscale[0], fscale[1], fscale[2])
@@ -488,7 +503,10 @@ def _loads_eq21(theta_sp, sin, cos, rates, accs, lf, ltt, lrt, kf, kt, rot, omeg
     for n in range(sin.shape[1]):
         eq21_sample_sincos(csp, ssp, sin[0, n], cos[0, n], sin[1, n], cos[1, n], sin[2, n],
                            cos[2, n], rates, accs, n, rot, omega, domega)
-        _sample_still(omega, domega, rates[2, n], accs[2, n], kf, kt)
+        if exact:
+            _sample_still(omega, domega, omega[2], domega[2], kf, kt)
+        else:
+            _sample_still(omega, domega, rates[2, n], accs[2, n], kf, kt)
         sums = accumulate_loads(kf, kt, lf9, lt9, lr9,
                                 (rot[0, 0], rot[0, 1], rot[0, 2], rot[1, 0], rot[1, 1],
                                  rot[1, 2], rot[2, 0], rot[2, 1], rot[2, 2]),
@@ -510,7 +528,7 @@ def _flat_terms(out: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
 
 
 def loads(rot, omega, domega, dalpha, ddalpha, weights: StripWeights, lf, ltt, lrt,
-          pivot_velocity=None, pivot_acceleration=None):
+          pivot_velocity=None, pivot_acceleration=None, exact_rotation: bool = False):
     """Per-term global loads of one wing and their totals (eq 2.3-2.14).
 
     Regressors (:func:`regressors`) times coefficients, rotated to the global
@@ -531,6 +549,9 @@ def loads(rot, omega, domega, dalpha, ddalpha, weights: StripWeights, lf, ltt, l
     pivot_velocity, pivot_acceleration : ndarray, shape (N, 3), optional
         Pivot velocity relative to the air [m/s] and acceleration [m/s^2],
         wing frame; both None for a pivot at rest in still air.
+    exact_rotation : bool, optional
+        Beyond the paper: omega_z, domega_z instead of dalpha, ddalpha (which
+        are then ignored; module docstring).
 
     Returns
     -------
@@ -551,8 +572,9 @@ def loads(rot, omega, domega, dalpha, ddalpha, weights: StripWeights, lf, ltt, l
     acc = _zeros3(n) if pivot_acceleration is None else np.ascontiguousarray(
         pivot_acceleration, float)
     out = _outputs(n)
-    _loads(np.ascontiguousarray(rot, float), omega, np.ascontiguousarray(domega, float),
-           np.ascontiguousarray(dalpha, float), np.ascontiguousarray(ddalpha, float), vel, acc,
+    domega = np.ascontiguousarray(domega, float)
+    dalpha, ddalpha = _rotation_rates(omega, domega, dalpha, ddalpha, exact_rotation)
+    _loads(np.ascontiguousarray(rot, float), omega, domega, dalpha, ddalpha, vel, acc,
            weights.r, weights.a_force, weights.a_torque, weights.b_force, weights.b_torque,
            still, np.ascontiguousarray(lf, float), np.ascontiguousarray(ltt, float),
            np.ascontiguousarray(lrt, float), np.empty((2, 9)), np.empty((2, 9)),
@@ -562,7 +584,8 @@ def loads(rot, omega, domega, dalpha, ddalpha, weights: StripWeights, lf, ltt, l
 
 def still_air_loads_from_angles(theta_sp: float, angles: np.ndarray, rates: np.ndarray,
                                 accelerations: np.ndarray, lf, ltt, lrt,
-                                mirror_diagonal: np.ndarray | None = None):
+                                mirror_diagonal: np.ndarray | None = None,
+                                exact_rotation: bool = False):
     """:func:`loads` of a right wing whose pivot is at rest in still air, from eq 2.1 angles.
 
     T_w-g (eq 2.1) and the wing-frame angular velocity and acceleration (eq 2.2)
@@ -580,6 +603,9 @@ def still_air_loads_from_angles(theta_sp: float, angles: np.ndarray, rates: np.n
         With d given, the loads of the wing plus its mirror image by diag(d),
         global frame (forces scaled by 1 + d, pseudovector torques by 1 - d,
         power by 2).
+    exact_rotation : bool, optional
+        Beyond the paper: omega_z, domega_z of eq 2.2 instead of the feathering
+        rate and acceleration (module docstring).
 
     Returns
     -------
@@ -597,8 +623,17 @@ def still_air_loads_from_angles(theta_sp: float, angles: np.ndarray, rates: np.n
                 np.ascontiguousarray(lf, float), np.ascontiguousarray(ltt, float),
                 np.ascontiguousarray(lrt, float), np.empty((2, 9)), np.empty((2, 9)),
                 np.empty((3, 3)), np.empty(3), np.empty(3), fscale, tscale, pscale,
-                *_flat_terms(out))
+                *_flat_terms(out), bool(exact_rotation))
     return out
+
+
+def _rotation_rates(omega: np.ndarray, domega: np.ndarray, dalpha, ddalpha,
+                    exact: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The rates the rc, am2, am3, rd regressors use: (dalpha, ddalpha), or with
+    ``exact`` omega_z, domega_z (z: the feathering axis of the wing frame)."""
+    if exact:
+        return np.ascontiguousarray(omega[:, 2]), np.ascontiguousarray(domega[:, 2])
+    return np.ascontiguousarray(dalpha, float), np.ascontiguousarray(ddalpha, float)
 
 
 def _zeros3(n: int) -> np.ndarray:
