@@ -152,7 +152,7 @@ def test_exact_rotation_data_are_recovered_only_by_the_exact_fit():
     assert fitted.meta["force_residual_rms_normalised"] < 1e-10
     paper = fit_cases(cases, skip_cycles=0)
     assert paper.meta["force_residual_rms_normalised"] > 1e-4
-    assert not paper.exact_rotation and not paper.meta["fit"]["beyond_paper"]
+    assert not paper.exact_rotation and "fit" not in paper.meta  # eq 2.9: as before
 
 
 def test_cases_prepared_otherwise_are_refused():
@@ -300,9 +300,9 @@ def test_coefficient_file_records_exact_rotation(tmp_path):
     assert d["version"] == 2 and d["exact_rotation"] is True
     assert CoefficientSet.from_dict(d).exact_rotation
     old = TRUTH.to_dict()
-    assert old["version"] == 1 and old["exact_rotation"] is False
-    del old["exact_rotation"]
-    assert CoefficientSet.from_dict(old).exact_rotation is False  # version-1 files
+    assert old["version"] == 1 and "exact_rotation" not in old  # a paper set: version 1
+    assert CoefficientSet.from_dict(old).exact_rotation is False
+    assert CoefficientSet.from_dict({**old, "exact_rotation": False}).exact_rotation is False
     with pytest.raises(InputError, match="needs version 2"):
         CoefficientSet.from_dict({**d, "version": 1}, "x.json")
     with pytest.raises(InputError, match="'exact_rotation' must be true or false"):

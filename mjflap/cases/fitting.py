@@ -597,8 +597,9 @@ def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm",
     CoefficientSet
         ``kind="ciqsm"``, dimensional for the first case's planform and
         density, ``exact_rotation`` as the options say; ``meta`` records
-        the cases, residuals, condition numbers and, under ``fit``, the
-        options (:meth:`FitResult.record`).
+        the cases, residuals, condition numbers and, for a fit beyond the
+        paper, its options under ``fit`` (:meth:`FitResult.record`; no
+        ``fit`` block means eq 2.9, as in the built-in sets).
 
     Raises
     ------
@@ -625,4 +626,4 @@ def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm",
               "force_condition": res.force_condition,
               "torque_condition": res.torque_condition,
               "reference_wing_length": ref.wing_length, "reference_mean_chord": ref.mean_chord,
-              "fit": res.record()})
+              **({} if options.paper else {"fit": res.record()})})

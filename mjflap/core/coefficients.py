@@ -260,8 +260,8 @@ class CoefficientSet:
         The wing the set applies to.
     meta : dict, optional
         Provenance (source cases, residuals, ...), JSON-serialisable; a fit
-        records its options under ``meta["fit"]``
-        (:func:`mjflap.cases.fitting.fit_cases`).
+        beyond the paper records its options under ``meta["fit"]``
+        (:func:`mjflap.cases.fitting.fit_cases`; none: eq 2.9).
     exact_rotation : bool, optional
         Beyond the paper: the rc, am2, am3 and rd regressors use the wing's
         angular velocity and acceleration about the feathering axis (omega_z,
@@ -346,19 +346,21 @@ class CoefficientSet:
         -------
         dict
             ``format``, ``version`` (2 with ``exact_rotation`` true, else 1),
-            name, kind, ``exact_rotation``, units, density, the named
+            name, kind, ``exact_rotation`` (only when true: a paper set's
+            document is that of version 1), units, density, the named
             force/torque coefficients, their dimensionless values, the
             planform (:meth:`~mjflap.core.wing.Planform.description`: strips
             [m], and the station table of a wing given as one) and ``meta``.
         """
         p = self.planform
         nd = self.nondimensional
+        exact = {"exact_rotation": True} if self.exact_rotation else {}
         return {
             "format": FORMAT,
             "version": FORMAT_VERSION if self.exact_rotation else 1,
             "name": self.name,
             "kind": self.kind,
-            "exact_rotation": self.exact_rotation,
+            **exact,
             "units": {
                 "force": "N per unit of the eq 2.6 regressor (SI)",
                 "torque": "N m per unit of the eq 2.12 regressor (SI)",
