@@ -21,7 +21,7 @@ import pytest
 
 from mjflap.cases import synthetic_case
 from mjflap.cases.fitting import FitOptions, fit, fit_cases, prepare, solve, solve_constrained
-from mjflap.cases.validation import judge, leave_one_out, score_case, validate
+from mjflap.cases.validation import judge, leave_one_out, score_case
 from mjflap.cli import main
 from mjflap.core import aero
 from mjflap.core.coefficients import CoefficientSet, bem
@@ -344,23 +344,34 @@ def test_cli_options_recorded_and_bem_unchanged(capsys):
 
 
 def test_exact_set_is_judged_the_way_it_was_fitted(tmp_path, capsys):
-    """A saved exact-rotation set judged with --coeffs (no option needed) equals
-    the --fit --predict run that made it."""
+    """A set saved by --fit --save-coeffs (exact rotation, matched means) is
+    the fit_cases set, and judged with --coeffs (no option needed) it gives
+    the --fit --predict numbers."""
     from mjflap.cases.wabbit import builtin_case
 
-    options = FitOptions(exact_rotation=True, match_means=True)
-    cs = fit_cases([builtin_case(M1)], skip_cycles=1, name="x", options=options)
     path = tmp_path / "exact.json"
-    cs.save(path)
+    rc, out, err = _run(capsys, "--fit", M1, "--predict", M2, "--exact-rotation",
+                        "--match-means", "--save-coeffs", str(path), "--json")
+    assert rc == 0, err
+    fitted = json.loads(out)
+    assert fitted["ciqsm"]["coefficient_file"] == str(path)
+    saved = CoefficientSet.load(path)
+    options = FitOptions(exact_rotation=True, match_means=True)
+    cs = fit_cases([builtin_case(M1)], skip_cycles=1, name="exact", options=options)
+    assert saved.exact_rotation and saved.meta["fit"] == json.loads(json.dumps(cs.meta["fit"]))
+    np.testing.assert_allclose(saved.nondimensional, cs.nondimensional, rtol=1e-12)
     rc, out, err = _run(capsys, "--coeffs", str(path), "--predict", M2, "--json")
     assert rc == 0, err
     judged = json.loads(out)
     assert judged["ciqsm"]["exact_rotation"] and judged["ciqsm"]["fit"]["exact_rotation"]
-    direct = validate([prepare(builtin_case(M1), skip_cycles=1, exact_rotation=True)],
-                      [prepare(builtin_case(M2), skip_cycles=1, exact_rotation=True)], options)
     for m in ("force_error", "power_error", "force_pcc", "power_pcc"):
-        assert judged["ciqsm"]["cases"][M2][m] == pytest.approx(direct["ciqsm"]["cases"][M2][m],
-                                                                rel=1e-9)
+        assert judged["ciqsm"]["cases"][M2][m] == pytest.approx(
+            fitted["ciqsm"]["cases"][M2][m], rel=1e-9)
+    before = path.read_text()
+    rc, out, err = _run(capsys, "--fit", M1, "--save-coeffs", str(path))
+    assert rc == 2 and "--overwrite" in err and path.read_text() == before
+    rc, out, err = _run(capsys, "--leave-one-out", M1, M2, "--save-coeffs", str(path))
+    assert rc == 2 and "--save-coeffs goes with --fit" in err
 
 
 def test_leave_one_out_options_on_any_case_list():

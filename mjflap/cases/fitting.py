@@ -60,6 +60,7 @@ __all__ = [
     "FitResult",
     "PreparedCase",
     "check_finite",
+    "coefficient_set",
     "fit",
     "fit_cases",
     "prepare",
@@ -595,11 +596,7 @@ def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm",
     Returns
     -------
     CoefficientSet
-        ``kind="ciqsm"``, dimensional for the first case's planform and
-        density, ``exact_rotation`` as the options say; ``meta`` records
-        the cases, residuals, condition numbers and, for a fit beyond the
-        paper, its options under ``fit`` (:meth:`FitResult.record`; no
-        ``fit`` block means eq 2.9, as in the built-in sets).
+        As :func:`coefficient_set`.
 
     Raises
     ------
@@ -612,13 +609,40 @@ def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm",
     options = options or FitOptions()
     prepared = [prepare(c, skip_cycles=skip_cycles, exact_rotation=options.exact_rotation)
                 for c in cases]
-    res = fit(prepared, options)
-    ref = cases[0]
+    return coefficient_set(fit(prepared, options), prepared, name=name,
+                           skip_cycles=skip_cycles)
+
+
+def coefficient_set(res: FitResult, prepared: list[PreparedCase], *, name: str = "ciqsm",
+                    skip_cycles: int = 1) -> CoefficientSet:
+    """The coefficient set of a fit, dimensional for its first case's wing.
+
+    Parameters
+    ----------
+    res : FitResult
+        The fit (:func:`fit`).
+    prepared : list of PreparedCase
+        The cases it was fitted to.
+    name : str, optional
+        Name of the set.
+    skip_cycles : int, optional
+        Wingbeats the cases skipped (recorded).
+
+    Returns
+    -------
+    CoefficientSet
+        ``kind="ciqsm"``, dimensional for the first case's planform and
+        density, ``exact_rotation`` as the fit's options say; ``meta``
+        records the cases, residuals, condition numbers and, for a fit beyond
+        the paper, its options under ``fit`` (:meth:`FitResult.record`; no
+        ``fit`` block means eq 2.9, as in the built-in sets).
+    """
+    ref = prepared[0].case
     values = res.nondimensional * ref.density * shape_scales(ref.planform)
     return CoefficientSet(
         name=name, kind="ciqsm", force=values[:9], torque=values[9:], density=ref.density,
-        planform=ref.planform, exact_rotation=options.exact_rotation,
-        meta={"source_cases": [c.name for c in cases], "skip_cycles": skip_cycles,
+        planform=ref.planform, exact_rotation=res.options.exact_rotation,
+        meta={"source_cases": [p.name for p in prepared], "skip_cycles": skip_cycles,
               "samples_per_cycle": SAMPLES_PER_CYCLE,
               "normalisation": "force / (rho U^2 c_m^2), torque / (rho U^2 c_m^3)",
               "force_residual_rms_normalised": res.force_residual_rms,
@@ -626,4 +650,4 @@ def fit_cases(cases: list[Case], *, skip_cycles: int = 1, name: str = "ciqsm",
               "force_condition": res.force_condition,
               "torque_condition": res.torque_condition,
               "reference_wing_length": ref.wing_length, "reference_mean_chord": ref.mean_chord,
-              **({} if options.paper else {"fit": res.record()})})
+              **({} if res.options.paper else {"fit": res.record()})})

@@ -98,6 +98,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise InputError("--subsample expects comma-separated integer subset sizes "
                              f"K1,K2,..., got {args.subsample!r}") from None
     options = _fit_options(args, mode)
+    _check_save_coefficients(args, mode)
     exact = options.exact_rotation
     if mode == "--coeffs":
         out = _validate_coeffs(args, skip)
@@ -131,12 +132,45 @@ def cmd_validate(args: argparse.Namespace) -> int:
         fit = _cases(args.fit, skip, exact)
         predict = _cases(args.predict, skip, exact) if args.predict else None
         out = validation.validate(fit, predict, options)
+    outputs = Outputs("validate")
+    if args.save_coeffs:
+        _save_coefficients(args, fit, options, skip, out, outputs)
     out = validation.json_ready(out)
     if args.json:
         print(json.dumps(out, indent=1))
     else:
         _print_validation(out)
-    return 0
+    return outputs.finish()
+
+
+def _check_save_coefficients(args: argparse.Namespace, mode: str) -> None:
+    """``--save-coeffs FILE``: with a plain --fit only, and no existing file
+    replaced without --overwrite (checked before any computing)."""
+    from pathlib import Path
+
+    if not args.save_coeffs:
+        if args.overwrite:
+            raise InputError("--overwrite goes with --save-coeffs")
+        return
+    if mode != "--fit" or args.subsample:
+        raise InputError("--save-coeffs goes with --fit (not --leave-one-out, --coeffs or "
+                         "--subsample)")
+    if Path(args.save_coeffs).exists() and not args.overwrite:
+        raise InputError(f"--save-coeffs {args.save_coeffs}: exists; give --overwrite to "
+                         "replace it")
+
+
+def _save_coefficients(args, fit, options, skip: int, out: dict, outputs: Outputs) -> None:
+    """Write the --fit set (options recorded, exact_rotation kept) atomically."""
+    from pathlib import Path
+
+    from mjflap.cases.fitting import coefficient_set
+    from mjflap.cases.fitting import fit as fit_prepared
+
+    cs = coefficient_set(fit_prepared(fit, options), fit, name=Path(args.save_coeffs).stem,
+                         skip_cycles=skip)
+    outputs.write("--save-coeffs", args.save_coeffs, cs.save, out["ciqsm"],
+                  "coefficient_file")
 
 
 def _validate_coeffs(args: argparse.Namespace, skip: int) -> dict:
@@ -729,6 +763,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "feathering-axis angular velocity and acceleration (omega_z, domega_z) "
                    "instead of dalpha, ddalpha in the rc, am and rd terms (with --coeffs the "
                    "set's own choice is used)")
+    v.add_argument("--save-coeffs", metavar="FILE.json", help="with --fit: write the fitted "
+                   "set (coefficient file; records the options, keeps --exact-rotation) for "
+                   "--coeffs/--aero of the other commands")
+    v.add_argument("--overwrite", action="store_true", help="replace an existing "
+                   "--save-coeffs file")
     v.add_argument("--json", action="store_true", help="print the result as JSON")
     v.set_defaults(func=cmd_validate)
 
