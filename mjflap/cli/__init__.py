@@ -26,6 +26,13 @@ from mjflap.cli.checks import (
     Progress,
     run_command,
 )
+from mjflap.cli.fit_options import (
+    FIT_OPTIONS_HELP,
+    add_fit_arguments,
+    check_save_coefficients,
+    fit_options,
+    save_coefficients,
+)
 from mjflap.constants import AIR_DENSITY
 from mjflap.errors import InputError, MjflapError
 
@@ -36,25 +43,6 @@ def _cases(specs: Sequence[str], skip_cycles: int, exact_rotation: bool = False)
 
     return [prepare(resolve_case(s), skip_cycles=skip_cycles, exact_rotation=exact_rotation)
             for s in specs]
-
-
-def _fit_options(args: argparse.Namespace, mode: str):
-    """The validate fit options beyond the paper (--match-means[-weight], --exact-rotation)."""
-    from mjflap.cases.fitting import FitOptions
-
-    weight = args.match_means_weight
-    if weight is not None:
-        try:
-            weight = float(weight)
-        except ValueError:
-            raise InputError(f"--match-means-weight expects a positive number, got "
-                             f"{args.match_means_weight!r}") from None
-    match = args.match_means or weight is not None
-    if match and (mode == "--coeffs" or args.subsample):
-        raise InputError("--match-means goes with --fit or --leave-one-out (not --coeffs or "
-                         "--subsample)")
-    return FitOptions(match_means=match, mean_weight=weight,
-                      exact_rotation=args.exact_rotation)
 
 
 def _count(text: str, option: str, minimum: int) -> int:
@@ -97,8 +85,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
         except ValueError:
             raise InputError("--subsample expects comma-separated integer subset sizes "
                              f"K1,K2,..., got {args.subsample!r}") from None
-    options = _fit_options(args, mode)
-    _check_save_coefficients(args, mode)
+    options = fit_options(args, mode)
+    check_save_coefficients(args, mode)
     exact = options.exact_rotation
     if mode == "--coeffs":
         out = _validate_coeffs(args, skip)
@@ -134,43 +122,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
         out = validation.validate(fit, predict, options)
     outputs = Outputs("validate")
     if args.save_coeffs:
-        _save_coefficients(args, fit, options, skip, out, outputs)
+        save_coefficients(args, fit, options, skip, out, outputs)
     out = validation.json_ready(out)
     if args.json:
         print(json.dumps(out, indent=1))
     else:
         _print_validation(out)
     return outputs.finish()
-
-
-def _check_save_coefficients(args: argparse.Namespace, mode: str) -> None:
-    """``--save-coeffs FILE``: with a plain --fit only, and no existing file
-    replaced without --overwrite (checked before any computing)."""
-    from pathlib import Path
-
-    if not args.save_coeffs:
-        if args.overwrite:
-            raise InputError("--overwrite goes with --save-coeffs")
-        return
-    if mode != "--fit" or args.subsample:
-        raise InputError("--save-coeffs goes with --fit (not --leave-one-out, --coeffs or "
-                         "--subsample)")
-    if Path(args.save_coeffs).exists() and not args.overwrite:
-        raise InputError(f"--save-coeffs {args.save_coeffs}: exists; give --overwrite to "
-                         "replace it")
-
-
-def _save_coefficients(args, fit, options, skip: int, out: dict, outputs: Outputs) -> None:
-    """Write the --fit set (options recorded, exact_rotation kept) atomically."""
-    from pathlib import Path
-
-    from mjflap.cases.fitting import coefficient_set
-    from mjflap.cases.fitting import fit as fit_prepared
-
-    cs = coefficient_set(fit_prepared(fit, options), fit, name=Path(args.save_coeffs).stem,
-                         skip_cycles=skip)
-    outputs.write("--save-coeffs", args.save_coeffs, cs.save, out["ciqsm"],
-                  "coefficient_file")
 
 
 def _validate_coeffs(args: argparse.Namespace, skip: int) -> dict:
@@ -731,7 +689,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "CASE: a WABBIT run folder, a plain-format case (folder, .csv or "
                        ".json) or a built-in name; a bare NAME is looked up in the current "
                        "directory and among the built-in cases, and naming both is an "
-                       "error (write ./NAME or builtin:NAME).")
+                       "error (write ./NAME or builtin:NAME). " + FIT_OPTIONS_HELP)
     v.add_argument("--fit", nargs="+", metavar="CASE",
                    help="fit the CIQSM on these cases (eq 2.9-2.13)")
     v.add_argument("--predict", nargs="+", metavar="CASE", help="cases to judge (default "
@@ -752,22 +710,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--seed", type=int, default=0, help="random seed of the --subsample "
                    "trials (default 0; the same seed gives the same subsets)")
     v.add_argument("--plot", help="histogram PNG for --subsample (fig 9)")
-    v.add_argument("--match-means", action="store_true", help="beyond the paper (eq 2.9 "
-                   "fits instantaneous loads only): also match each training case's "
-                   "cycle-mean vertical force and power exactly (equality constraints; needs "
-                   "independent constraints, fewer than the coefficients)")
-    v.add_argument("--match-means-weight", metavar="W", help="beyond the paper: match the "
-                   "means as weighted rows instead (W > 0; W = 1 counts a case's mean error "
-                   "like the same error in each of its samples); any number of cases")
-    v.add_argument("--exact-rotation", action="store_true", help="beyond the paper: "
-                   "feathering-axis angular velocity and acceleration (omega_z, domega_z) "
-                   "instead of dalpha, ddalpha in the rc, am and rd terms (with --coeffs the "
-                   "set's own choice is used)")
-    v.add_argument("--save-coeffs", metavar="FILE.json", help="with --fit: write the fitted "
-                   "set (coefficient file; records the options, keeps --exact-rotation) for "
-                   "--coeffs/--aero of the other commands")
-    v.add_argument("--overwrite", action="store_true", help="replace an existing "
-                   "--save-coeffs file")
+    add_fit_arguments(v)  # beyond the paper: --match-means, --exact-rotation, ...
     v.add_argument("--json", action="store_true", help="print the result as JSON")
     v.set_defaults(func=cmd_validate)
 

@@ -1,0 +1,146 @@
+"""``mjflap validate`` options beyond the paper (issue 9): fits that also match
+the training cases' cycle-mean vertical force and power (``--match-means``,
+``--match-means-weight``), exact rotation (``--exact-rotation``) and writing
+the fitted set (``--save-coeffs``); :mod:`mjflap.cases.fitting` has the maths.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mjflap.cli.checks import Outputs
+from mjflap.errors import InputError
+
+__all__ = ["FIT_OPTIONS_HELP", "add_fit_arguments", "check_save_coefficients", "fit_options",
+           "save_coefficients"]
+
+#: one line for the validate description
+FIT_OPTIONS_HELP = ("Beyond the paper (opt-in; eq 2.9 is the default): --match-means, "
+                    "--match-means-weight W, --exact-rotation.")
+
+
+def add_fit_arguments(v: argparse.ArgumentParser) -> None:
+    """Add the fit options beyond the paper and ``--save-coeffs`` to the validate parser.
+
+    Parameters
+    ----------
+    v : argparse.ArgumentParser
+        The ``validate`` subparser.
+    """
+    v.add_argument("--match-means", action="store_true", help="beyond the paper (eq 2.9 "
+                   "fits instantaneous loads only): also match each training case's "
+                   "cycle-mean vertical force and power exactly (equality constraints; needs "
+                   "independent constraints, fewer than the coefficients)")
+    v.add_argument("--match-means-weight", metavar="W", help="beyond the paper: match the "
+                   "means as weighted rows instead (W > 0; W = 1 counts a case's mean error "
+                   "like the same error in each of its samples); any number of cases")
+    v.add_argument("--exact-rotation", action="store_true", help="beyond the paper: "
+                   "feathering-axis angular velocity and acceleration (omega_z, domega_z) "
+                   "instead of dalpha, ddalpha in the rc, am and rd terms (with --coeffs the "
+                   "set's own choice is used)")
+    v.add_argument("--save-coeffs", metavar="FILE.json", help="with --fit: write the fitted "
+                   "set (coefficient file; records the options, keeps --exact-rotation) for "
+                   "--coeffs/--aero of the other commands")
+    v.add_argument("--overwrite", action="store_true", help="replace an existing "
+                   "--save-coeffs file")
+
+
+def fit_options(args: argparse.Namespace, mode: str):
+    """The validate fit options beyond the paper, checked against the mode.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed validate command line.
+    mode : str
+        ``"--fit"``, ``"--leave-one-out"`` or ``"--coeffs"``.
+
+    Returns
+    -------
+    mjflap.cases.fitting.FitOptions
+        Eq 2.9 unless an option says otherwise.
+
+    Raises
+    ------
+    InputError
+        For a weight that is not a positive number, or mean matching with
+        --coeffs or --subsample.
+    """
+    from mjflap.cases.fitting import FitOptions
+
+    weight = args.match_means_weight
+    if weight is not None:
+        try:
+            weight = float(weight)
+        except ValueError:
+            raise InputError(f"--match-means-weight expects a positive number, got "
+                             f"{args.match_means_weight!r}") from None
+    match = args.match_means or weight is not None
+    if match and (mode == "--coeffs" or args.subsample):
+        raise InputError("--match-means goes with --fit or --leave-one-out (not --coeffs or "
+                         "--subsample)")
+    return FitOptions(match_means=match, mean_weight=weight,
+                      exact_rotation=args.exact_rotation)
+
+
+def check_save_coefficients(args: argparse.Namespace, mode: str) -> None:
+    """Check ``--save-coeffs FILE`` before any computing.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed validate command line.
+    mode : str
+        The validate mode.
+
+    Raises
+    ------
+    InputError
+        If given with another mode than a plain --fit, or the file exists and
+        --overwrite is not given (or --overwrite comes without it).
+    """
+    if not args.save_coeffs:
+        if args.overwrite:
+            raise InputError("--overwrite goes with --save-coeffs")
+        return
+    if mode != "--fit" or args.subsample:
+        raise InputError("--save-coeffs goes with --fit (not --leave-one-out, --coeffs or "
+                         "--subsample)")
+    target = Path(args.save_coeffs)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir() or not folder.is_dir():
+        raise InputError(f"--save-coeffs {args.save_coeffs}: " + (
+            "is a folder, expected a file name" if target.is_dir() else
+            f"folder {folder} does not exist"))
+    if target.exists() and not args.overwrite:
+        raise InputError(f"--save-coeffs {args.save_coeffs}: exists; give --overwrite to "
+                         "replace it")
+
+
+def save_coefficients(args: argparse.Namespace, fit: list, options, skip: int, out: dict,
+                      outputs: Outputs) -> None:
+    """Write the --fit set atomically (options recorded, exact_rotation kept).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed validate command line (``save_coeffs``).
+    fit : list of PreparedCase
+        The fitted cases.
+    options : FitOptions
+        The fit options.
+    skip : int
+        Wingbeats skipped (recorded).
+    out : dict
+        The result; its ``ciqsm`` block gets ``coefficient_file``.
+    outputs : Outputs
+        Keeps a failed write for the exit status.
+    """
+    from mjflap.cases.fitting import coefficient_set
+    from mjflap.cases.fitting import fit as fit_prepared
+
+    cs = coefficient_set(fit_prepared(fit, options), fit, name=Path(args.save_coeffs).stem,
+                         skip_cycles=skip)
+    outputs.write("--save-coeffs", args.save_coeffs, cs.save, out["ciqsm"],
+                  "coefficient_file")
