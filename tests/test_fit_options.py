@@ -341,6 +341,8 @@ def test_cli_options_recorded_and_bem_unchanged(capsys):
     assert rc == 2 and "not fitted with exact rotation" in err
     rc, out, err = _run(capsys, "--fit", M1, "--match-means-weight", "x")
     assert rc == 2 and "--match-means-weight" in err
+    rc, out, err = _run(capsys, "--fit", M1, M2, "--subsample", "1", "--exact-rotation")
+    assert rc == 2 and "not --subsample" in err
 
 
 def test_exact_set_is_judged_the_way_it_was_fitted(tmp_path, capsys):

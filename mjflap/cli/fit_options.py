@@ -64,8 +64,8 @@ def fit_options(args: argparse.Namespace, mode: str):
     Raises
     ------
     InputError
-        For a weight that is not a positive number, or mean matching with
-        --coeffs or --subsample.
+        For a weight that is not a positive number, mean matching with
+        --coeffs or --subsample, or exact rotation with --subsample.
     """
     from mjflap.cases.fitting import FitOptions
 
@@ -80,6 +80,9 @@ def fit_options(args: argparse.Namespace, mode: str):
     if match and (mode == "--coeffs" or args.subsample):
         raise InputError("--match-means goes with --fit or --leave-one-out (not --coeffs or "
                          "--subsample)")
+    if args.exact_rotation and args.subsample:
+        raise InputError("--exact-rotation goes with --fit, --leave-one-out or --coeffs (not "
+                         "--subsample, whose BEM reference would change with it)")
     return FitOptions(match_means=match, mean_weight=weight,
                       exact_rotation=args.exact_rotation)
 
