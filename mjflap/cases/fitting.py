@@ -27,8 +27,10 @@ Beyond the paper, opt-in (:class:`FitOptions`; eq 2.9 stays the default):
   every coefficient, raises :class:`~mjflap.errors.RankDeficiencyError`
   naming the constraints. With a ``mean_weight`` w the means are instead
   *weighted* residual rows (any number of cases): a case's cycle-mean error,
-  in the units of its normalised sample residuals, counts w times as much as
-  the same error in every one of its samples would.
+  converted to its normalised target units (times RMS of its normalised
+  force or torque targets / RMS of its vertical force or power), counts w
+  times as much as the same error in every one of its target rows would
+  (row weight sqrt(w x rows)).
 * ``exact_rotation``: omega_z, domega_z (the wing's angular velocity and
   acceleration about the feathering axis, eq 2.2) instead of dalpha, ddalpha
   in the rc, am2, am3 and rd regressors (:mod:`mjflap.core.regressors`).
