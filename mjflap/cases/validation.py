@@ -519,35 +519,19 @@ def _gram(p: PreparedCase) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
             p.torque_design.T @ p.torque_design, p.torque_design.T @ p.torque_target)
 
 
-def _solve_batched(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve a batch of symmetric positive-definite normal systems (T, n, n) by
-    Jacobi-equilibrated Cholesky; rank-deficient subsets give NaN rows."""
-    d = np.sqrt(np.einsum("tii->ti", gram))
-    d = np.where(d > 0, d, 1.0)
-    g = gram / d[:, :, None] / d[:, None, :]
-    b = rhs / d
-    out = np.full(rhs.shape, np.nan)
-    try:
-        chol = np.linalg.cholesky(g)
-        ok = np.ones(len(g), bool)
-    except np.linalg.LinAlgError:
-        ok = np.linalg.eigvalsh(g)[:, 0] > 1e-12
-        chol = np.linalg.cholesky(g[ok])
-    y = np.linalg.solve(chol, b[ok][:, :, None])
-    x = np.linalg.solve(np.swapaxes(chol, 1, 2), y)[:, :, 0]
-    out[ok] = x / d[ok]
-    return out
-
-
 def subsample(cases: list[PreparedCase], sizes: list[int], trials: int, seed: int = 0,
-              chunk: int = 20000) -> SubsamplingResult:
+              chunk: int = 20000, mapper=map) -> SubsamplingResult:
     """The fig 9 sub-sampling protocol.
 
     For each K in ``sizes``, ``trials`` random K-subsets fit the CIQSM and
     predict the remaining cases; per trial the eq 2.15a mean errors and the
     eq 2.15b PCC of the cycle means across the held-out cases. Per-case normal
-    matrices are cached; a trial only sums K of them and solves a 9x9 and an
-    18x18 system (Jacobi-equilibrated Cholesky), batched.
+    matrices are cached; a trial only sums K of them (or subtracts the n - K
+    held out from their total) and solves a 9x9 and an 18x18 system
+    (Jacobi-equilibrated Cholesky) in a compiled loop
+    (:mod:`mjflap.cases.subsampling`). The trials come in blocks of ``chunk``
+    that draw from one seeded stream wherever they run, so any ``mapper``
+    gives the serial numbers.
 
     Parameters
     ----------
@@ -562,7 +546,10 @@ def subsample(cases: list[PreparedCase], sizes: list[int], trials: int, seed: in
     seed : int, optional
         Seed of :func:`numpy.random.default_rng`.
     chunk : int, optional
-        Trials solved per batch (memory bound).
+        Trials per block (a task of ``mapper``; memory bound).
+    mapper : callable, optional
+        ``mapper(function, blocks)`` -> results in any order, e.g. the builtin
+        ``map`` (default) or a :class:`mjflap.batch.Engine`.
 
     Returns
     -------
@@ -574,52 +561,40 @@ def subsample(cases: list[PreparedCase], sizes: list[int], trials: int, seed: in
     InputError
         If a subset size is out of range, no size is given or trials < 1.
     """
+    from functools import partial
+
+    from mjflap.cases.subsampling import SubsampleData, run_block
+
     n = len(cases)
     if not sizes or any(k < 1 or k > n - 1 for k in sizes):
         raise InputError(f"--subsample: subset sizes K must lie in 1..{n - 1} for {n} cases "
                          f"(at least one case held out), got {list(sizes)}")
     if trials < 1:
         raise InputError(f"--trials must be >= 1, got {trials}")
-    rng = np.random.default_rng(seed)
     grams = [_gram(p) for p in cases]
-    gf = np.stack([g[0] for g in grams])
-    bf = np.stack([g[1] for g in grams])
-    gt = np.stack([g[2] for g in grams])
-    bt = np.stack([g[3] for g in grams])
-    mv = np.stack([p.mean_vertical for p in cases])  # (n, 9)
-    mp = np.stack([p.mean_power for p in cases])  # (n, 18)
     tv = np.array([p.vertical_truth.mean() for p in cases])
     tp = np.array([p.power_truth.mean() for p in cases])
-    out = {m: {} for m in ("force_error", "power_error", "cycle_mean_force_pcc",
-                           "cycle_mean_power_pcc")}
-    deficient: dict[int, int] = {}
+    data = SubsampleData(*(np.stack([g[i] for g in grams]) for i in range(4)),
+                         np.stack([p.mean_vertical for p in cases]),
+                         np.stack([p.mean_power for p in cases]), tv, tp)
+    blocks, offset = [], 0  # (K, trials, seed, offset in the stream of doubles)
     for k in sizes:
-        res = {m: [] for m in out}
         for start in range(0, trials, chunk):
             t = min(chunk, trials - start)
-            order = np.argsort(rng.random((t, n)), axis=1)
-            sel = np.zeros((t, n), bool)
-            np.put_along_axis(sel, order[:, :k], True, axis=1)
-            w = sel.astype(float)
-            lf = _solve_batched(np.einsum("tc,cij->tij", w, gf), w @ bf)
-            lt = _solve_batched(np.einsum("tc,cij->tij", w, gt), w @ bt)
-            deficient[k] = deficient.get(k, 0) + int(np.count_nonzero(
-                np.isnan(lf).any(1) | np.isnan(lt).any(1)))
-            pv, pp = lf @ mv.T, lt @ mp.T  # (t, n) predictions of every case
-            held = ~sel
-            ev = np.abs(pv - tv) / np.abs(tv)
-            ep = np.abs(pp - tp) / np.abs(tp)
-            m = held.sum(1)
-            res["force_error"].append(np.where(held, ev, 0).sum(1) / m)
-            res["power_error"].append(np.where(held, ep, 0).sum(1) / m)
-            if n - k >= MIN_PCC_CASES:
-                res["cycle_mean_force_pcc"].append(_masked_pcc(pv, tv, held))
-                res["cycle_mean_power_pcc"].append(_masked_pcc(pp, tp, held))
-            else:  # a correlation of one or two points means nothing
-                res["cycle_mean_force_pcc"].append(np.full(t, np.nan))
-                res["cycle_mean_power_pcc"].append(np.full(t, np.nan))
-        for metric, parts in res.items():
-            out[metric][k] = np.concatenate(parts)
+            blocks.append((k, t, seed, offset))
+            offset += t * n
+    task = partial(run_block, data, min_pcc_cases=MIN_PCC_CASES)
+    parts: dict[int, dict[int, np.ndarray]] = {k: {} for k in sizes}
+    for k, at, metrics in mapper(task, blocks):
+        parts[k][at] = metrics
+    names = ("force_error", "power_error", "cycle_mean_force_pcc", "cycle_mean_power_pcc")
+    out = {m: {} for m in names}
+    deficient: dict[int, int] = {}
+    for k in sizes:
+        whole = np.concatenate([parts[k][at] for at in sorted(parts[k])], axis=1)
+        for i, m in enumerate(names):
+            out[m][k] = whole[i]
+        deficient[k] = int(np.count_nonzero(np.isnan(whole[0])))
     bem_scores = [score_case(p, bem_nondimensional(p)) for p in cases]
     whole = summary(bem_scores)
     enough = n >= MIN_PCC_CASES
@@ -634,18 +609,6 @@ def subsample(cases: list[PreparedCase], sizes: list[int], trials: int, seed: in
     return SubsamplingResult(tuple(sizes), out["force_error"], out["power_error"],
                              out["cycle_mean_force_pcc"], out["cycle_mean_power_pcc"],
                              bem_summary, rank_deficient=deficient, n_cases=n)
-
-
-def _masked_pcc(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Row-wise PCC between pred[t, mask[t]] and truth[mask[t]]."""
-    m = mask.sum(1, keepdims=True)
-    tt = np.broadcast_to(truth, pred.shape)
-    pm = np.where(mask, pred, 0).sum(1, keepdims=True) / m
-    tm = np.where(mask, tt, 0).sum(1, keepdims=True) / m
-    a = np.where(mask, pred - pm, 0)
-    b = np.where(mask, tt - tm, 0)
-    with np.errstate(invalid="ignore", divide="ignore"):  # NaN rows: rank-deficient trials
-        return (a * b).sum(1) / np.sqrt((a * a).sum(1) * (b * b).sum(1))
 
 
 def plot_subsampling(result: SubsamplingResult, path: str) -> None:

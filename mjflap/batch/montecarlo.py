@@ -1,0 +1,210 @@
+"""Monte Carlo ensembles of free flights: perturbed starts and gusts, seeded per member.
+
+Member ``i`` of an ensemble flies the free hawkmoth in MuJoCo
+(:func:`mjflap.sim.load_simulation`, from the hover keyframe with the chosen
+kinematics and coefficients) for a fixed number of wingbeats. Its randomness
+comes from ``numpy.random.default_rng([seed, i])`` alone, drawn in a fixed
+order: the wind (mean + sigma x standard normal, world frame [m/s], steady over
+the flight: a gust the insect flies into at t = 0), then the body's linear
+velocity perturbation [m/s] and angular velocity perturbation [rad/s] (added to
+the free joint's qvel through :meth:`~mjflap.sim.Simulation.set_state`). So a
+member's flight does not depend on which worker flies it, or when: a
+distributed ensemble equals a serial one bit for bit.
+
+Per member: the *divergence time*, the first recorded time at which the body's
+attitude has turned by more than ``tilt_limit`` from its start (None when it
+never does, or the time of failure when the simulation diverges numerically),
+and the *drift*, the body's displacement from its start at the end [m]. The
+ensemble summary gives their quartiles and the fraction that diverged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from mjflap.errors import InputError, SimulationError
+
+__all__ = ["EnsembleSpec", "fly_member", "run_ensemble", "summarize"]
+
+
+@dataclass(frozen=True)
+class EnsembleSpec:
+    """What every member shares.
+
+    Parameters
+    ----------
+    members : int
+        Ensemble size.
+    seed : int
+        Base seed; member i draws from ``default_rng([seed, i])``.
+    wingbeats : float
+        Flight length [wingbeats].
+    kinematics : str
+        Kinematics preset (:func:`mjflap.core.kinematics.preset`).
+    aero : str
+        ``bem``, a built-in CIQSM set or a coefficient file.
+    wind : tuple of float
+        Mean wind, world frame [m/s].
+    gust_sigma : float
+        Standard deviation of each wind component about the mean [m/s].
+    velocity_sigma : float
+        Standard deviation of each body linear velocity component at release [m/s].
+    rate_sigma : float
+        Standard deviation of each body angular velocity component at release [rad/s].
+    tilt_limit : float
+        Attitude change from the start that counts as divergence [rad].
+    model : str or None
+        Model file (default the packaged hawkmoth).
+    """
+
+    members: int = 16
+    seed: int = 0
+    wingbeats: float = 5.0
+    kinematics: str = "hawkmoth-hover"
+    aero: str = "bem"
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_sigma: float = 0.1
+    velocity_sigma: float = 0.01
+    rate_sigma: float = 0.5
+    tilt_limit: float = 0.5
+    model: str | None = None
+
+    def check(self) -> None:
+        """Refuse impossible values (one line naming the option).
+
+        Raises
+        ------
+        InputError
+            For members < 1, wingbeats <= 0, a negative sigma or a non-finite
+            value, or a tilt limit outside (0, pi].
+        """
+        if not (isinstance(self.members, int) and self.members >= 1):
+            raise InputError(f"--members must be an integer >= 1, got {self.members!r}")
+        if not (math.isfinite(self.wingbeats) and self.wingbeats > 0):
+            raise InputError(f"--wingbeats must be > 0, got {self.wingbeats!r}")
+        for name, v in (("--gust-sigma", self.gust_sigma),
+                        ("--velocity-sigma", self.velocity_sigma),
+                        ("--rate-sigma", self.rate_sigma)):
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"{name} must be finite and >= 0, got {v!r}")
+        if not all(math.isfinite(w) for w in self.wind) or len(self.wind) != 3:
+            raise InputError(f"--wind must be 3 finite numbers [m/s], got {self.wind!r}")
+        if not (0 < self.tilt_limit <= math.pi):
+            raise InputError(f"--tilt-limit must lie in (0, pi] rad, got {self.tilt_limit!r}")
+
+
+def _tilt(q0: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Rotation angle between unit quaternion q0 and each row of q [rad]."""
+    c = np.clip(np.abs(q @ q0), 0.0, 1.0)
+    return 2.0 * np.arccos(c)
+
+
+def fly_member(task: tuple[EnsembleSpec, int]) -> dict:
+    """Fly one member (a mapper task).
+
+    Parameters
+    ----------
+    task : tuple
+        (spec, index i).
+
+    Returns
+    -------
+    dict
+        ``member``, ``wind`` [m/s], ``velocity_perturbation`` [m/s],
+        ``rate_perturbation`` [rad/s], ``divergence_time_s`` (None: did not
+        diverge), ``diverged``, ``failed`` (the simulation stopped on a bad
+        state), ``drift_m`` (displacement at the end, world frame),
+        ``drift_distance_m``, ``max_tilt_rad``, ``flown_s``.
+    """
+    from mjflap.flight.body_state import free_root
+    from mjflap.sim import load_simulation
+
+    spec, i = task
+    rng = np.random.default_rng([spec.seed, i])
+    wind = np.asarray(spec.wind, float) + spec.gust_sigma * rng.standard_normal(3)
+    dv = spec.velocity_sigma * rng.standard_normal(3)
+    dw = spec.rate_sigma * rng.standard_normal(3)
+    sim = load_simulation(spec.model, spec.kinematics, spec.aero, wind=tuple(wind))
+    qadr, vadr = free_root(sim.model, "montecarlo")
+    qvel = sim.data.qvel.copy()
+    qvel[vadr:vadr + 3] += dv
+    qvel[vadr + 3:vadr + 6] += dw
+    sim.set_state(qvel=qvel)
+    start = sim.data.qpos[qadr:qadr + 7].copy()
+    failed = False
+    try:
+        traj = sim.run(spec.wingbeats)
+    except SimulationError:
+        failed = True
+        traj = sim.trajectory()
+    pos, quat = traj.qpos[:, qadr:qadr + 3], traj.qpos[:, qadr + 3:qadr + 7]
+    tilt = _tilt(start[3:], quat)
+    over = np.flatnonzero(tilt > spec.tilt_limit)
+    t_div = float(traj.time[over[0]]) if over.size else (float(sim.time) if failed else None)
+    drift = pos[-1] - start[:3]
+    return {"member": i, "wind": wind.tolist(), "velocity_perturbation": dv.tolist(),
+            "rate_perturbation": dw.tolist(), "divergence_time_s": t_div,
+            "diverged": t_div is not None, "failed": failed, "drift_m": drift.tolist(),
+            "drift_distance_m": float(np.linalg.norm(drift)),
+            "max_tilt_rad": float(tilt.max()), "flown_s": float(traj.time[-1])}
+
+
+def _quartiles(values: list[float]) -> dict | None:
+    if not values:
+        return None
+    q = np.percentile(values, [25, 50, 75])
+    return {"q25": float(q[0]), "median": float(q[1]), "q75": float(q[2]),
+            "min": float(min(values)), "max": float(max(values))}
+
+
+def summarize(spec: EnsembleSpec, members: list[dict]) -> dict:
+    """Ensemble statistics (depend only on the members, in member order).
+
+    Parameters
+    ----------
+    spec : EnsembleSpec
+        The ensemble.
+    members : list of dict
+        :func:`fly_member` results, ordered by member.
+
+    Returns
+    -------
+    dict
+        ``spec``, ``diverged_fraction``, ``divergence_time_s`` (quartiles over
+        the members that diverged, None if none did), ``drift_distance_m``
+        (quartiles over all), ``mean_drift_m`` (mean displacement vector) and
+        ``members``.
+    """
+    times = [m["divergence_time_s"] for m in members if m["diverged"]]
+    dist = [m["drift_distance_m"] for m in members]
+    return {"spec": asdict(spec), "members_flown": len(members),
+            "diverged_fraction": len(times) / len(members),
+            "divergence_time_s": _quartiles(times),
+            "drift_distance_m": _quartiles(dist),
+            "mean_drift_m": np.mean([m["drift_m"] for m in members], axis=0).tolist(),
+            "members": members}
+
+
+def run_ensemble(spec: EnsembleSpec, mapper: Callable = map) -> dict:
+    """Fly every member on ``mapper`` and summarise.
+
+    Parameters
+    ----------
+    spec : EnsembleSpec
+        The ensemble (checked first).
+    mapper : callable, optional
+        ``mapper(function, tasks)`` -> results in task order (builtin ``map``
+        or a :class:`mjflap.batch.Engine`).
+
+    Returns
+    -------
+    dict
+        :func:`summarize` of the members.
+    """
+    spec.check()
+    members = list(mapper(fly_member, [(spec, i) for i in range(spec.members)]))
+    return summarize(spec, members)

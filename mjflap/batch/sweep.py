@@ -1,0 +1,252 @@
+"""Kinematic sweeps: cycle-mean vertical force and aerodynamic power over a grid
+of eq 4.1 parameters (maps like fig 10 of Nakata et al. 2015).
+
+Every grid point is an eq 4.1 wing motion (:func:`mjflap.core.kinematics.eq41_kinematics`:
+positional amplitude ``a_p``, feathering series ``a_f0..a_f3``, ``b_f1..b_f3``,
+frequency ``f``), the parameters not swept held at the paper's Table 2 optimum
+(:data:`mjflap.core.kinematics.TABLE2`). Its loads come from the tethered
+aerodynamic core (:func:`mjflap.core.aero.tethered`, both wings, still air, one
+wingbeat): the mean vertical force [N] and the mean aerodynamic power [W]. A
+point depends on nothing but its parameters, so the grid runs in chunks on any
+mapper (:class:`mjflap.batch.Engine`) and equals the serial grid bit for bit.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjflap.core import aero
+from mjflap.core.coefficients import CoefficientSet
+from mjflap.core.kinematics import TABLE2, eq41_kinematics
+from mjflap.errors import InputError
+
+__all__ = ["PARAMETERS", "SweepResult", "parse_axis", "plot_sweep", "point_loads", "sweep"]
+
+#: eq 4.1 parameters, radians except ``f`` [Hz]
+PARAMETERS = tuple(TABLE2)
+
+
+def parse_axis(text: str) -> tuple[str, np.ndarray]:
+    """One ``--vary`` axis: ``NAME=START:STOP:N`` (N evenly spaced values) or ``NAME=V1,V2,...``.
+
+    Parameters
+    ----------
+    text : str
+        The option's value; NAME one of :data:`PARAMETERS` (radians, ``f`` in Hz).
+
+    Returns
+    -------
+    name : str
+        The parameter.
+    values : ndarray
+        Its values, finite.
+
+    Raises
+    ------
+    InputError
+        For an unknown name, a malformed range, N < 1 or a non-finite value.
+    """
+    name, eq, rest = text.partition("=")
+    name = name.strip()
+    if not eq or name not in PARAMETERS:
+        raise InputError(f"--vary {text!r}: expected NAME=START:STOP:N or NAME=V1,V2,... with "
+                         f"NAME one of {', '.join(PARAMETERS)}")
+    try:
+        if ":" in rest:
+            start, stop, count = rest.split(":")
+            n = int(count)
+            if n < 1:
+                raise ValueError
+            values = np.linspace(float(start), float(stop), n)
+        else:
+            values = np.array([float(v) for v in rest.split(",")])
+    except ValueError:
+        raise InputError(f"--vary {text!r}: expected NAME=START:STOP:N (N an integer >= 1) "
+                         "or NAME=V1,V2,... (numbers)") from None
+    if not np.all(np.isfinite(values)):
+        raise InputError(f"--vary {text!r}: values must be finite")
+    return name, values
+
+
+def point_loads(coeffs: CoefficientSet, parameters: dict[str, float], samples: int
+                ) -> tuple[float, float]:
+    """Cycle-mean vertical force and aerodynamic power of one eq 4.1 motion.
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        The hawkmoth wing's coefficients (BEM or CIQSM).
+    parameters : dict
+        All of :data:`PARAMETERS` (radians, ``f`` [Hz]).
+    samples : int
+        Samples over the wingbeat.
+
+    Returns
+    -------
+    force : float
+        Mean vertical (global Z) force of both wings [N].
+    power : float
+        Mean aerodynamic power of both wings (eq 2.14) [W].
+    """
+    p = parameters
+    kin = eq41_kinematics(a_p=p["a_p"], a_f=(p["a_f0"], p["a_f1"], p["a_f2"], p["a_f3"]),
+                          b_f=(p["b_f1"], p["b_f2"], p["b_f3"]), f=p["f"], name="sweep")
+    _, res = aero.tethered(coeffs, kin, samples=samples)
+    return float(res.force[:, 2].mean()), float(res.power.mean())
+
+
+def _chunk(task: tuple[CoefficientSet, int, list[dict[str, float]]]) -> np.ndarray:
+    """A chunk of grid points -> (m, 2) [N, W] (a mapper task)."""
+    coeffs, samples, points = task
+    return np.array([point_loads(coeffs, p, samples) for p in points]).reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Cycle-mean loads over a grid of eq 4.1 parameters.
+
+    Parameters
+    ----------
+    axes : dict of str to ndarray
+        Swept parameter -> its values, in grid-axis order.
+    base : dict of str to float
+        Every parameter's value where it is not swept (Table 2 by default).
+    force : ndarray
+        Mean vertical force [N], shape ``tuple(len(v) for v in axes.values())``.
+    power : ndarray
+        Mean aerodynamic power [W], same shape.
+    coefficients : str
+        Name of the coefficient set.
+    samples : int
+        Samples per wingbeat.
+    """
+
+    axes: dict[str, np.ndarray]
+    base: dict[str, float]
+    force: np.ndarray
+    power: np.ndarray
+    coefficients: str
+    samples: int
+
+    def to_json(self) -> dict:
+        """A JSON-ready summary with the full maps.
+
+        Returns
+        -------
+        dict
+            ``axes``, ``base``, ``coefficients``, ``samples``,
+            ``mean_vertical_force_N`` and ``mean_power_W`` (nested lists, grid
+            order), and the grid point of the largest force per unit power.
+        """
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(self.power > 0, self.force / self.power, -np.inf)
+        best = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        return {
+            "axes": {k: v.tolist() for k, v in self.axes.items()},
+            "base": dict(self.base), "coefficients": self.coefficients,
+            "samples": self.samples,
+            "mean_vertical_force_N": self.force.tolist(),
+            "mean_power_W": self.power.tolist(),
+            "best_force_per_power": {
+                **{k: float(v[i]) for (k, v), i in zip(self.axes.items(), best, strict=True)},
+                "mean_vertical_force_N": float(self.force[best]),
+                "mean_power_W": float(self.power[best])},
+        }
+
+
+def sweep(coeffs: CoefficientSet, axes: Sequence[tuple[str, np.ndarray]], *,
+          base: dict[str, float] | None = None, samples: int = 1000, mapper: Callable = map,
+          points_per_task: int = 0) -> SweepResult:
+    """Mean vertical force and power over the grid of ``axes`` (fig 10-like maps).
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        The hawkmoth wing's coefficients.
+    axes : sequence of (str, ndarray)
+        Swept parameters (:func:`parse_axis`), each at most once.
+    base : dict, optional
+        Values of the parameters not swept (default :data:`TABLE2`).
+    samples : int, optional
+        Samples per wingbeat (>= 2).
+    mapper : callable, optional
+        ``mapper(function, tasks)`` -> results in task order: the builtin
+        ``map`` or a :class:`mjflap.batch.Engine`.
+    points_per_task : int, optional
+        Grid points per task (default: the grid in about 8 tasks per worker).
+
+    Returns
+    -------
+    SweepResult
+        The maps.
+
+    Raises
+    ------
+    InputError
+        For a parameter swept twice, no axis, or fewer than 2 samples.
+    """
+    names = [a for a, _ in axes]
+    if not names or len(set(names)) != len(names):
+        raise InputError(f"--vary: give each parameter at most once and at least one, got "
+                         f"{names}")
+    if samples < 2:
+        raise InputError(f"--samples must be >= 2, got {samples}")
+    base = dict(TABLE2 if base is None else base)
+    shape = tuple(len(v) for _, v in axes)
+    points = [{**base, **dict(zip(names, (float(x) for x in combo), strict=True))}
+              for combo in itertools.product(*(v for _, v in axes))]
+    workers = getattr(mapper, "workers", 1)
+    size = points_per_task or max(1, math.ceil(len(points) / (8 * workers)))
+    tasks = [(coeffs, samples, points[i:i + size]) for i in range(0, len(points), size)]
+    loads = np.concatenate(list(mapper(_chunk, tasks)))
+    return SweepResult(dict(axes), base, loads[:, 0].reshape(shape),
+                       loads[:, 1].reshape(shape), coeffs.name, samples)
+
+
+def plot_sweep(result: SweepResult, path: str) -> None:
+    """Maps (two swept parameters) or curves (one) of mean force and power.
+
+    Parameters
+    ----------
+    result : SweepResult
+        From :func:`sweep` with one or two axes.
+    path : str
+        PNG file (matplotlib, Agg backend).
+
+    Raises
+    ------
+    InputError
+        For more than two swept parameters.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(result.axes)
+    if len(names) > 2:
+        raise InputError(f"--plot draws one or two swept parameters, got {len(names)}")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    panels = ((result.force * 1e3, "mean vertical force [mN]"),
+              (result.power * 1e3, "mean aerodynamic power [mW]"))
+    for ax, (values, label) in zip(axes, panels, strict=True):
+        x = result.axes[names[0]]
+        if len(names) == 1:
+            ax.plot(x, values, "o-")
+            ax.set_ylabel(label)
+        else:
+            y = result.axes[names[1]]
+            cs = ax.contourf(x, y, values.T, levels=20, cmap="viridis")
+            fig.colorbar(cs, ax=ax, label=label)
+            ax.set_ylabel(f"{names[1]}" + (" [Hz]" if names[1] == "f" else " [rad]"))
+        ax.set_xlabel(f"{names[0]}" + (" [Hz]" if names[0] == "f" else " [rad]"))
+    fig.suptitle(f"eq 4.1 sweep, {result.coefficients} (others at Table 2; cf. Nakata et al. "
+                 "2015, fig 10)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
