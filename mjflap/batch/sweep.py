@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjflap.constants import GRAVITY, PAPER_MOTH_MASS
 from mjflap.core import aero
 from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import TABLE2, eq41_kinematics
@@ -141,21 +142,27 @@ class SweepResult:
         dict
             ``axes``, ``base``, ``coefficients``, ``samples``,
             ``mean_vertical_force_N`` and ``mean_power_W`` (nested lists, grid
-            order), and the grid point of the largest force per unit power.
+            order), ``weight_N`` (the paper's moth) and
+            ``least_power_supporting_weight``: the grid point of least power
+            whose force is at least the weight (None when none is), the
+            question of the paper's section 4.
         """
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(self.power > 0, self.force / self.power, -np.inf)
-        best = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        weight = PAPER_MOTH_MASS * GRAVITY
+        ok = self.force >= weight
+        best = None
+        if ok.any():
+            at = np.unravel_index(int(np.argmin(np.where(ok, self.power, np.inf))),
+                                  self.power.shape)
+            best = {**{k: float(v[i]) for (k, v), i in zip(self.axes.items(), at, strict=True)},
+                    "mean_vertical_force_N": float(self.force[at]),
+                    "mean_power_W": float(self.power[at])}
         return {
             "axes": {k: v.tolist() for k, v in self.axes.items()},
             "base": dict(self.base), "coefficients": self.coefficients,
             "samples": self.samples,
             "mean_vertical_force_N": self.force.tolist(),
             "mean_power_W": self.power.tolist(),
-            "best_force_per_power": {
-                **{k: float(v[i]) for (k, v), i in zip(self.axes.items(), best, strict=True)},
-                "mean_vertical_force_N": float(self.force[best]),
-                "mean_power_W": float(self.power[best])},
+            "weight_N": weight, "least_power_supporting_weight": best,
         }
 
 

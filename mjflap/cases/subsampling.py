@@ -13,10 +13,11 @@ per block of ``t`` trials, ranked per row, the K lowest ranks fitted, one
 (:func:`block_generator`: ``PCG64.advance``), so blocks can run anywhere (a
 Dask worker) and give the serial stream's numbers.
 
-The sums are one matrix product per block (BLAS); the factorisation, the
-solves and the scores are compiled scalar loops, not LAPACK's batched
-Cholesky and solves: results equal the version they replace to rounding,
-not bit for bit (``tests/test_batch_subsample.py``).
+The sums, the factorisation, the solves and the scores are compiled loops in
+a fixed order (no BLAS, whose summation order depends on the block shape and
+thread count): a block gives the same bits in any process. They are not
+LAPACK's batched Cholesky and solves, which they replace: results equal the
+previous version's to rounding (relative 1e-11 and below), not bit for bit.
 """
 
 from __future__ import annotations
@@ -132,55 +133,57 @@ def run_block(data: SubsampleData, block: tuple[int, int, int, int], min_pcc_cas
     order = np.argsort(block_generator(seed, offset).random((trials, n)), axis=1)
     sel = np.zeros((trials, n), np.bool_)
     np.put_along_axis(sel, order[:, :k], True, axis=1)
-    sums = sel.astype(float) @ data.systems  # the subsets' normal systems (BLAS)
     out = np.empty((4, trials))
-    _trials(sel, sums, data.bf.shape[1], data.bt.shape[1], data.mv, data.mp, data.tv,
+    _trials(sel, data.systems, data.bf.shape[1], data.bt.shape[1], data.mv, data.mp, data.tv,
             data.tp, n - k >= min_pcc_cases, out)
     return k, offset, out
 
 
-@njit()
-def _cholesky_solve(gs, bs, m, x):  # pragma: no cover - compiled
+@njit(inline="always")
+def _cholesky_solve(gs, bs, m, x, d, up, y):  # pragma: no cover - compiled
     """Solve the packed symmetric system by Jacobi-equilibrated Cholesky into x;
-    False when a pivot is not positive (rank deficient)."""
-    d = np.empty(m)
+    False when a pivot is not above PIVOT_TOLERANCE (rank deficient).
+
+    Right-looking (outer-product) factorisation U^T U of the equilibrated
+    matrix held as its upper triangle ``up`` (row j = column j of L), so every
+    inner loop runs along a contiguous row; d, up, y are work arrays of m,
+    m x m, m."""
     for i in range(m):
         v = gs[i * (i + 1) // 2 + i]
-        d[i] = np.sqrt(v) if v > 0 else 1.0
-    low = np.zeros((m, m))
+        d[i] = 1.0 / np.sqrt(v) if v > 0 else 1.0
     for i in range(m):
         for j in range(i + 1):
-            low[i, j] = gs[i * (i + 1) // 2 + j] / (d[i] * d[j])
+            up[j, i] = gs[i * (i + 1) // 2 + j] * (d[i] * d[j])
     for j in range(m):
-        s = low[j, j]
-        for p in range(j):
-            s -= low[j, p] * low[j, p]
-        if not s > PIVOT_TOLERANCE:
+        pivot = up[j, j]
+        if not pivot > PIVOT_TOLERANCE:
             return False
-        r = np.sqrt(s)
-        low[j, j] = r
+        r = np.sqrt(pivot)
+        inv = 1.0 / r
+        up[j, j] = r
         for i in range(j + 1, m):
-            s = low[i, j]
-            for p in range(j):
-                s -= low[i, p] * low[j, p]
-            low[i, j] = s / r
-    y = np.empty(m)
+            up[j, i] *= inv
+        for i in range(j + 1, m):
+            u = up[j, i]
+            for k in range(i, m):
+                up[i, k] -= u * up[j, k]
     for i in range(m):
-        s = bs[i] / d[i]
-        for p in range(i):
-            s -= low[i, p] * y[p]
-        y[i] = s / low[i, i]
-    for i in range(m - 1, -1, -1):
+        y[i] = bs[i] * d[i]
+    for i in range(m):  # U^T z = y, column by column
+        y[i] /= up[i, i]
+        for k in range(i + 1, m):
+            y[k] -= up[i, k] * y[i]
+    for i in range(m - 1, -1, -1):  # U w = z
         s = y[i]
         for p in range(i + 1, m):
-            s -= low[p, i] * x[p]
-        x[i] = s / low[i, i]
+            s -= up[i, p] * x[p]
+        x[i] = s / up[i, i]
     for i in range(m):
-        x[i] /= d[i]
+        x[i] *= d[i]
     return True
 
 
-@njit()
+@njit(inline="always")
 def _scores(sel, t, pred, truth, with_pcc, out, row):  # pragma: no cover - compiled
     """Mean relative error over held-out cases into out[row, t], PCC into out[row + 2, t]."""
     n = sel.shape[1]
@@ -214,21 +217,31 @@ def _scores(sel, t, pred, truth, with_pcc, out, row):  # pragma: no cover - comp
 
 
 @njit(nogil=True)
-def _trials(sel, sums, mf, mt, mv, mp, tv, tp, with_pcc, out):  # pragma: no cover - compiled
-    """All trials of a block (see :func:`run_block`); sums[t] holds trial t's
-    packed force matrix, force rhs, packed torque matrix and torque rhs."""
+def _trials(sel, systems, mf, mt, mv, mp, tv, tp, with_pcc, out):  # pragma: no cover
+    """All trials of a block (see :func:`run_block`); systems[c] holds case c's
+    packed force matrix, force rhs, packed torque matrix and torque rhs, summed
+    over each trial's subset in case order (fixed order: the same bits anywhere)."""
     trials, n = sel.shape
     a = mf * (mf + 1) // 2
     b = a + mf
     c = b + mt * (mt + 1) // 2
+    width = systems.shape[1]
     lf = np.empty(mf)
     lt = np.empty(mt)
     pv = np.zeros(n)
     pp = np.zeros(n)
+    row = np.empty(width)
+    d = np.empty(max(mf, mt))
+    up = np.empty((max(mf, mt), max(mf, mt)))
+    y = np.empty(max(mf, mt))
     for t in range(trials):
-        row = sums[t]
-        if not (_cholesky_solve(row[:a], row[a:b], mf, lf)
-                and _cholesky_solve(row[b:c], row[c:], mt, lt)):
+        row[:] = 0.0
+        for j in range(n):
+            if sel[t, j]:
+                for e in range(width):
+                    row[e] += systems[j, e]
+        if not (_cholesky_solve(row[:a], row[a:b], mf, lf, d, up, y)
+                and _cholesky_solve(row[b:c], row[c:], mt, lt, d, up, y)):
             out[:, t] = np.nan
             continue
         for j in range(n):

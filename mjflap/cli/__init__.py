@@ -68,6 +68,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise InputError(f"{option} goes with {' or '.join(allowed)}, not {mode}")
     if args.plot and not args.subsample:
         raise InputError("--plot draws the --subsample histograms; give --subsample K1,K2,...")
+    if (args.scheduler or args.workers or args.serial) and not args.subsample:
+        raise InputError("--scheduler, --workers and --serial say where --subsample runs; "
+                         "give --subsample K1,K2,...")
     skip = _count(args.skip_cycles, "--skip-cycles", 0)
     trials = _count(args.trials, "--trials", 1)
     sizes = None
@@ -88,7 +91,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     elif sizes is not None:
         fit = _cases(args.fit, skip)
         validation.check_unique_names(fit, "--fit")
-        res = validation.subsample(fit, sizes, trials, seed=args.seed)
+        res = _subsample(args, fit, sizes, trials)
         out = {"mode": "subsample", "subsampling": res.quartiles(), "trials": trials,
                "seed": args.seed, "cases": {p.name: validation.coverage(p) for p in fit},
                "bem": res.bem,
@@ -114,6 +117,25 @@ def cmd_validate(args: argparse.Namespace) -> int:
     else:
         _print_validation(out)
     return 0
+
+
+def _subsample(args: argparse.Namespace, fit, sizes: list[int], trials: int):
+    """The fig 9 protocol on Dask (mjflap.batch): a LocalCluster by default when
+    there is more than one block of trials, else in this process."""
+    from mjflap.cases import validation
+    from mjflap.cli.sweep import batch_engine
+
+    blocks = len(sizes) * -(-trials // SUBSAMPLE_BLOCK)
+    if blocks == 1 and not (args.scheduler or args.workers):
+        args.serial = True  # one task: a cluster would only add its start-up
+    validation.subsample(fit, sizes, 1, seed=args.seed)  # bad sizes: bad input, up front
+    with batch_engine("validate", args) as engine:
+        return validation.subsample(fit, sizes, trials, seed=args.seed,
+                                    chunk=SUBSAMPLE_BLOCK, mapper=engine)
+
+
+#: trials per --subsample task
+SUBSAMPLE_BLOCK = 20000
 
 
 def _validate_coeffs(args: argparse.Namespace, skip: int) -> dict:
@@ -688,6 +710,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "trials (default 0; the same seed gives the same subsets)")
     v.add_argument("--plot", help="histogram PNG for --subsample (fig 9)")
     v.add_argument("--json", action="store_true", help="print the result as JSON")
+    from mjflap.cli.sweep import add_batch_options
+
+    add_batch_options(v)  # where --subsample runs (mjflap.batch)
     v.set_defaults(func=cmd_validate)
 
     f = sub.add_parser("forces", help="tethered hawkmoth loads over one wingbeat")
@@ -705,6 +730,11 @@ def build_parser() -> argparse.ArgumentParser:
     from mjflap.cli.fly import FlyHooks, add_fly_parser
 
     add_fly_parser(sub, FlyHooks(add_log_arguments, flight_log, trim_model))  # mjflap.sim
+    from mjflap.cli.montecarlo import add_montecarlo_parser
+    from mjflap.cli.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)  # mjflap.batch
+    add_montecarlo_parser(sub)  # mjflap.batch
     return p
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``mjflap`` command line (errors: :func:`mjflap.cli.checks.run_command`).

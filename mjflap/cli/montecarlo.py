@@ -1,0 +1,103 @@
+"""``mjflap montecarlo``: ensembles of perturbed, gusted free flights in MuJoCo, on
+Dask (:mod:`mjflap.batch.montecarlo`); divergence time and drift statistics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs
+from mjflap.cli.sweep import add_batch_options, batch_engine, parse_number
+
+__all__ = ["add_montecarlo_parser", "cmd_montecarlo"]
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    """Run ``mjflap montecarlo`` (see :func:`add_montecarlo_parser`).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        0, or what :meth:`Outputs.finish` says.
+    """
+    import math
+
+    from mjflap.batch.montecarlo import EnsembleSpec, run_ensemble
+
+    spec = EnsembleSpec(
+        members=parse_number(args.members, "--members", 1, integer=True), seed=args.seed,
+        wingbeats=args.wingbeats, kinematics=args.kinematics, aero=args.aero,
+        wind=tuple(args.wind), gust_sigma=parse_number(args.gust_sigma, "--gust-sigma"),
+        velocity_sigma=parse_number(args.velocity_sigma, "--velocity-sigma"),
+        rate_sigma=parse_number(args.rate_sigma, "--rate-sigma"),
+        tilt_limit=parse_number(args.tilt_limit, "--tilt-limit", math.ulp(0.0)),
+        model=args.model)
+    spec.check()
+    if args.aero not in ("bem",) and not args.aero.startswith("ciqsm-"):
+        from mjflap.cli.sweep import hawkmoth_coefficients
+
+        hawkmoth_coefficients(args.aero, "--aero")  # a bad file: bad input, before flying
+    with batch_engine("montecarlo", args) as engine:
+        out = run_ensemble(spec, mapper=engine)
+        out["engine"] = engine.describe()
+    outputs = Outputs("montecarlo")
+    if args.save:
+        def write(path: str) -> None:
+            with open(path, "w") as f:
+                json.dump(out, f, indent=1)
+                f.write("\n")
+        outputs.write("--save", args.save, write, out, "save")
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        dt, dd = out["divergence_time_s"], out["drift_distance_m"]
+        print(f"{spec.members} flights of {spec.wingbeats:g} wingbeats on {out['engine']}: "
+              f"{100 * out['diverged_fraction']:.0f} % tilted past {spec.tilt_limit:g} rad"
+              + (f" (median after {dt['median']:.3g} s)" if dt else "")
+              + f"; drift median {dd['median'] * 1e3:.3g} mm (max {dd['max'] * 1e3:.3g} mm)")
+    return outputs.finish()
+
+
+def add_montecarlo_parser(sub) -> None:
+    """Register ``mjflap montecarlo``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``mjflap`` subcommands.
+    """
+    m = sub.add_parser("montecarlo", help="an ensemble of perturbed, gusted free flights "
+                       "(seeded per member): divergence time and drift, on Dask",
+                       description="Member i flies from the hover keyframe in a steady wind "
+                       "of --wind plus a N(0, --gust-sigma) draw per component, its body "
+                       "velocity and rates perturbed by N(0, --velocity-sigma) and N(0, "
+                       "--rate-sigma) draws, all from default_rng([--seed, i]).")
+    m.add_argument("--members", default="16", metavar="N", help="ensemble size (default 16)")
+    m.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    m.add_argument("--wingbeats", type=float, default=5.0,
+                   help="flight length per member [wingbeats] (default 5)")
+    m.add_argument("--kinematics", default="hawkmoth-hover", choices=KINEMATICS_PRESETS,
+                   help="kinematics preset (default hawkmoth-hover)")
+    m.add_argument("--aero", default="bem", metavar="SET|FILE", help=AERO_HELP)
+    m.add_argument("--model", help="model file (default the packaged hawkmoth)")
+    m.add_argument("--wind", type=float, nargs=3, default=[0.0, 0.0, 0.0],
+                   metavar=("X", "Y", "Z"), help="mean wind, world frame [m/s] (default 0)")
+    m.add_argument("--gust-sigma", default="0.1", metavar="S",
+                   help="standard deviation of each wind component [m/s] (default 0.1)")
+    m.add_argument("--velocity-sigma", default="0.01", metavar="S",
+                   help="standard deviation of each body velocity component at release "
+                        "[m/s] (default 0.01)")
+    m.add_argument("--rate-sigma", default="0.5", metavar="S",
+                   help="standard deviation of each body rate at release [rad/s] "
+                        "(default 0.5)")
+    m.add_argument("--tilt-limit", default="0.5", metavar="RAD",
+                   help="attitude change that counts as divergence [rad] (default 0.5)")
+    m.add_argument("--save", metavar="OUT.json", help="write the full result as JSON")
+    m.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_batch_options(m)
+    m.set_defaults(func=cmd_montecarlo)

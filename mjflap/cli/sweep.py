@@ -1,0 +1,217 @@
+"""``mjflap sweep``: cycle-mean vertical force and aerodynamic power over a grid of
+eq 4.1 parameters (fig 10-like maps), on Dask (:mod:`mjflap.batch`).
+
+The shared options of every batch command (``--scheduler``, ``--workers``,
+``--serial``, ``--progress``) and their progress bar live here too
+(:func:`add_batch_options`, :func:`batch_engine`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+
+from mjflap.cli.checks import AERO_HELP, Outputs, Progress
+from mjflap.constants import AIR_DENSITY
+from mjflap.errors import InputError, MjflapError
+
+__all__ = ["add_batch_options", "add_sweep_parser", "batch_engine", "cmd_sweep",
+           "hawkmoth_coefficients", "parse_number"]
+
+#: the default map: positional amplitude [rad] x wingbeat frequency [Hz] about Table 2
+DEFAULT_AXES = ("a_p=0.8:1.3:11", "f=18:30:13")
+_ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+
+
+def add_batch_options(parser: argparse.ArgumentParser) -> None:
+    """``--scheduler/--workers/--serial`` and ``--progress/--no-progress``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        A batch command's parser.
+    """
+    from mjflap.batch.engine import add_engine_arguments
+
+    add_engine_arguments(parser)
+    parser.add_argument("--progress", action="store_true", help="a progress bar on stderr "
+                        "even when it is not a terminal")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar, even "
+                        "on a terminal")
+
+
+def batch_engine(command: str, args: argparse.Namespace):
+    """The command's :class:`mjflap.batch.Engine`, with a progress bar when enabled.
+
+    Parameters
+    ----------
+    command : str
+        The subcommand (prefix of the bar).
+    args : argparse.Namespace
+        Parsed :func:`add_batch_options` options.
+
+    Returns
+    -------
+    mjflap.batch.Engine
+        Connected; close it (a context manager).
+
+    Raises
+    ------
+    InputError
+        For a malformed ``--scheduler`` address or ``--workers`` count.
+    """
+    from mjflap.batch.engine import engine_from_arguments
+
+    if args.scheduler is not None and not _ADDRESS.match(args.scheduler):
+        raise InputError(f"--scheduler {args.scheduler}: expected a Dask scheduler address "
+                         "such as tcp://host:8786")
+    progress = Progress.of(command, args)
+    bar = (lambda done, total: progress.bar(done / total)) if progress.enabled else None
+    return engine_from_arguments(args, bar)
+
+
+def parse_number(text: str, option: str, lowest: float = 0.0, integer: bool = False):
+    """A finite number >= ``lowest`` from a string option.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+    option : str
+        Its name, for the message.
+    lowest : float, optional
+        Smallest value allowed.
+    integer : bool, optional
+        An integer is required.
+
+    Returns
+    -------
+    float or int
+        The value.
+
+    Raises
+    ------
+    InputError
+        For anything else.
+    """
+    import math
+
+    try:
+        value = int(text) if integer else float(text)
+    except ValueError:
+        value = None
+    if value is None or not math.isfinite(value) or value < lowest:
+        kind = "an integer" if integer else "a finite number"
+        raise InputError(f"{option} must be {kind} >= {lowest:g}, got {text!r}")
+    return value
+
+
+def hawkmoth_coefficients(spec: str, option: str):
+    """A coefficient set by name or file on the hawkmoth planform (sea-level air).
+
+    Parameters
+    ----------
+    spec : str
+        ``bem``, a built-in CIQSM set or a coefficient JSON file.
+    option : str
+        The option, for the message.
+
+    Returns
+    -------
+    CoefficientSet
+        On :func:`mjflap.core.wing.hawkmoth_planform` at :data:`AIR_DENSITY`.
+
+    Raises
+    ------
+    InputError
+        For a file that is not a coefficient set.
+    """
+    from mjflap.core import coefficients
+    from mjflap.core.wing import hawkmoth_planform
+
+    try:
+        return coefficients.load(spec, planform=hawkmoth_planform(), density=AIR_DENSITY)
+    except MjflapError:
+        raise
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, IndexError) as e:
+        raise InputError(f"{option} {spec}: not a coefficient set ({type(e).__name__}: "
+                         f"{e})") from None
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run ``mjflap sweep`` (see :func:`add_sweep_parser`).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        0, or what :meth:`Outputs.finish` says.
+    """
+    from mjflap.batch import sweep as sw
+
+    axes = [sw.parse_axis(t) for t in (args.vary or DEFAULT_AXES)]
+    if args.plot and len(axes) > 2:
+        raise InputError(f"--plot draws one or two swept parameters, got {len(axes)}")
+    samples = parse_number(args.samples, "--samples", 2, integer=True)
+    cs = hawkmoth_coefficients(args.coeffs, "--coeffs")
+    with batch_engine("sweep", args) as engine:
+        res = sw.sweep(cs, axes, samples=samples, mapper=engine)
+        where = engine.describe()
+    out = res.to_json()
+    out["engine"] = where
+    outputs = Outputs("sweep")
+    if args.save:
+        outputs.write("--save", args.save, lambda p: _write_json(p, out), out, "save")
+    if args.plot:
+        outputs.write("--plot", args.plot, lambda p: sw.plot_sweep(res, p), out, "plot")
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        b = out["least_power_supporting_weight"]
+        grid = " x ".join(f"{k} ({len(v)})" for k, v in out["axes"].items())
+        print(f"sweep of {grid} with {res.coefficients} on {where}: mean vertical force "
+              f"{res.force.min() * 1e3:.3f}..{res.force.max() * 1e3:.3f} mN, mean power "
+              f"{res.power.min() * 1e3:.3f}..{res.power.max() * 1e3:.3f} mW; " + (
+                  "least power supporting the weight at " + ", ".join(
+                      f"{k} = {v:.4g}" for k, v in b.items() if k in out["axes"])
+                  + f" ({b['mean_power_W'] * 1e3:.3f} mW)" if b else
+                  f"no grid point supports the weight ({out['weight_N'] * 1e3:.2f} mN)"))
+    return outputs.finish()
+
+
+def _write_json(path: str, out: dict) -> None:
+    with open(path, "w") as f:
+        json.dump(out, f, indent=1)
+        f.write("\n")
+
+
+def add_sweep_parser(sub) -> None:
+    """Register ``mjflap sweep``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``mjflap`` subcommands.
+    """
+    s = sub.add_parser("sweep", help="mean vertical force and power over a grid of eq 4.1 "
+                       "kinematic parameters (fig 10-like maps), on Dask",
+                       description="Tethered hawkmoth, both wings, one wingbeat per grid "
+                       "point; the parameters not swept stay at the paper's Table 2 "
+                       "optimum. Parameters: a_p, a_f0..a_f3, b_f1..b_f3 [rad], f [Hz].")
+    s.add_argument("--vary", action="append", metavar="NAME=START:STOP:N",
+                   help="a swept parameter, N values from START to STOP, or NAME=V1,V2,...; "
+                        "repeat for a grid (default " + " ".join(DEFAULT_AXES) + ")")
+    s.add_argument("--coeffs", default="bem", metavar="SET|FILE", help=AERO_HELP)
+    s.add_argument("--samples", default="1000", metavar="N",
+                   help="samples per wingbeat, >= 2 (default 1000)")
+    s.add_argument("--plot", metavar="OUT.png", help="maps (two parameters) or curves (one) "
+                   "of mean force and power")
+    s.add_argument("--save", metavar="OUT.json", help="write the full result as JSON")
+    s.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_batch_options(s)
+    s.set_defaults(func=cmd_sweep)
