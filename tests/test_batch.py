@@ -41,8 +41,11 @@ cloudpickle.register_pickle_by_value(sys.modules[__name__])  # tasks defined her
 def client():
     import logging
 
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+    from mjflap.batch.engine import local_worker_environment
+
+    with local_worker_environment():
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR)
     c = distributed.Client(cluster)
     yield c
     c.close()

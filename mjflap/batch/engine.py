@@ -27,7 +27,8 @@ from typing import Any
 
 from mjflap.errors import InputError
 
-__all__ = ["Engine", "add_engine_arguments", "chunks", "default_workers", "engine_from_arguments"]
+__all__ = ["Engine", "add_engine_arguments", "chunks", "default_workers", "engine_from_arguments",
+           "local_worker_environment"]
 
 
 def default_workers() -> int:
@@ -42,6 +43,26 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def local_worker_environment():
+    """Dask configuration for LocalCluster workers: one BLAS/OpenMP thread each,
+    and glibc's malloc left as it is.
+
+    distributed's default also sets ``MALLOC_TRIM_THRESHOLD_`` in every worker;
+    setting it switches off glibc's dynamic mmap threshold (mallopt(3)), so every
+    array above 128 KiB is mmap'ed and page-faulted afresh: a tethered wingbeat
+    at 4000 samples ran ~20-50 % slower in a worker than in this process.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        ``dask.config.set`` of ``distributed.nanny.pre-spawn-environ``.
+    """
+    import dask.config
+
+    one = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+    return dask.config.set({"distributed.nanny.pre-spawn-environ": one})
 
 
 class Engine:
@@ -90,9 +111,10 @@ class Engine:
 
         if scheduler:
             return Client(scheduler, timeout="30s")
-        self._cluster = LocalCluster(n_workers=workers or default_workers(),
-                                     threads_per_worker=1, processes=True,
-                                     dashboard_address=None, silence_logs=logging.ERROR)
+        with local_worker_environment():
+            self._cluster = LocalCluster(n_workers=workers or default_workers(),
+                                         threads_per_worker=1, processes=True,
+                                         dashboard_address=None, silence_logs=logging.ERROR)
         return Client(self._cluster)
 
     @property
