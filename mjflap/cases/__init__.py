@@ -35,6 +35,11 @@ Modules in data-path order:
     (:func:`leave_one_out`), an existing set without refitting
     (:func:`judge`); the fig 9 random sub-sampling protocol
     (:func:`subsample`).
+``uvlm``, ``families``
+    Generated mid-fidelity cases: :func:`generate_case` runs PteraSoftware's
+    unsteady vortex-lattice solver on eq 2.1 kinematics and writes a plain case;
+    :func:`generate_family` maps it over a family (``paper29``, or a parameter
+    file) through any ``mapper``.
 """
 
 from mjflap._lazy import exports
@@ -78,4 +83,8 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "resolve_case": _VALIDATION,
     "subsample": _VALIDATION,
     "plot_subsampling": _VALIDATION,
+    # generated cases (PteraSoftware UVLM)
+    "CaseDefinition": "mjflap.cases.uvlm",
+    "generate_case": "mjflap.cases.uvlm",
+    "generate_family": "mjflap.cases.families",
 })

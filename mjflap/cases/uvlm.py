@@ -1,0 +1,699 @@
+"""Mid-fidelity hawkmoth cases from PteraSoftware's unsteady vortex-lattice method.
+
+One case = one right hawkmoth wing (the :func:`mjflap.core.wing.hawkmoth_planform`
+outline drawn on a few radial stations) driven by eq 2.1 kinematics (Nakata, Liu &
+Bomphrey 2015) inside PteraSoftware's unsteady ring-vortex-lattice solver (UVLM, free
+wake), written in the plain case format (``mjflap/data/format/plain-format.md``).
+
+What the solver is, and is not
+    Attached potential flow: a ring-vortex lattice on the flat mean-camber surface,
+    a free wake shed from the trailing edge only. No leading-edge vortex, no viscosity:
+    a mid-fidelity reference, not CFD.
+
+One wing, no mirror image
+    PteraSoftware could mirror the wing (a "symmetric" wing), but that doubles the
+    panels (four times the influence work per step) for an interaction the hawkmoth
+    barely has: the wings are separated by the thorax and, at stroke amplitudes below
+    +-70 deg, never clap. The CIQSM is a per-wing model, so the case holds one right
+    wing (``"sides": ["right"]``).
+
+How eq 2.1 is prescribed in the solver
+    PteraSoftware's geometry axes G (x aft, y right, z up) are the lab frame turned so
+    that the wing's mid-stroke pose is its untilted one:
+    ``G = R_y(-pi/2 - theta_sp) M lab`` with ``M`` the map lab (X right, Y forward,
+    Z up) -> (x aft, y right, z up). The wing's orientation in G is
+    ``M' T_w-g(t) Q`` (``T_w-g``: eq 2.1; ``Q``: PteraSoftware's wing axes, x chord
+    toward the trailing edge, y span, z normal, in eq 2.1's wing frame), decomposed
+    into PteraSoftware's intrinsic x-y-z angles (each within its +-90 deg limit:
+    roughly -phi, alpha - pi/2 and -theta) and fed to ``WingMovement`` as exact
+    custom waveforms, rotating about the pivot (the feathering axis' root point, the
+    origin of G and the moment reference). The wing's orientation rebuilt from the
+    solver's own panel corners agrees with eq 2.1 to rounding
+    (:func:`panel_orientation`, checked for every step of every case).
+
+Loads
+    Force and moment about the pivot are the sums of PteraSoftware's panel loads
+    (``forces_GP1``, ``moments_GP1_CgP1``: the pivot is the CG), rotated to the lab
+    frame. The power written is eq 2.14's aerodynamic power ``P = -M . omega`` (lab
+    frame moment, lab frame angular velocity of eq 2.2), positive when the wing works
+    on the air.
+
+Freestream
+    The solver needs a non-zero freestream; the case climbs slowly
+    (``climb_speed`` m/s, lab +Z), i.e. the air moves at ``(0, 0, -climb_speed)``.
+
+The solver is imported only inside the functions that run it (optional dependency,
+``pip install mjflap[uvlm]`` then ``pip install --no-deps pterasoftware==5.1.0``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mjflap.constants import AIR_DENSITY
+from mjflap.core.kinematics import WingKinematics, rot_y
+from mjflap.core.wing import (
+    HAWKMOTH_AXIS_CHORD_FRACTION,
+    HAWKMOTH_MEAN_CHORD,
+    HAWKMOTH_R1,
+    HAWKMOTH_R2,
+    HAWKMOTH_WING_LENGTH,
+    beta_chord,
+)
+from mjflap.errors import InputError
+
+__all__ = [
+    "GENERATOR_VERSION",
+    "RESOLUTIONS",
+    "CaseDefinition",
+    "Resolution",
+    "case_paths",
+    "definition_hash",
+    "generate_case",
+    "panel_orientation",
+    "planform_table",
+    "resolution",
+    "run_uvlm",
+    "solver_frame",
+    "solver_version",
+]
+
+#: Bumped when the way a case is made changes (part of every case's hash).
+GENERATOR_VERSION = 1
+
+#: lab (X right, Y forward, Z up) -> PteraSoftware-like (x aft, y right, z up).
+_LAB_TO_PTERA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+#: PteraSoftware wing axes (x chord aft, y span, z normal) in eq 2.1's wing frame.
+_PTERA_WING = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+#: PteraSoftware's wing angles must lie in [-90, 90] deg (geometry/wing.py).
+_ANGLE_LIMIT_DEG = 90.0
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """Mesh and time resolution of a UVLM case.
+
+    Parameters
+    ----------
+    name : str
+        ``tiny``, ``coarse``, ``production`` or a label of your own.
+    chordwise : int
+        Chordwise panels.
+    spanwise : int
+        Spanwise panels (a multiple of ``stations - 1``).
+    stations : int
+        Radial stations (cross sections) of the planform table, root and tip included.
+    steps_per_beat : int
+        Time steps per wingbeat.
+    beats : int
+        Wingbeats simulated (from rest: the first ones carry the starting vortex).
+    kept_beats : int
+        The last wingbeats written to the case (periodic record, section 4 of the format).
+    max_wake_beats : float or None
+        Wake rows kept, in wingbeats of shedding (``None``: the whole wake).
+    """
+
+    name: str
+    chordwise: int
+    spanwise: int
+    stations: int
+    steps_per_beat: int
+    beats: int
+    kept_beats: int
+    max_wake_beats: float | None = None
+
+    def __post_init__(self) -> None:
+        ints = ("chordwise", "spanwise", "stations", "steps_per_beat", "beats", "kept_beats")
+        for k in ints:
+            v = getattr(self, k)
+            if not isinstance(v, int) or v < 1:
+                raise InputError(f"resolution {self.name!r}: {k} must be a positive integer, "
+                                 f"got {v!r}")
+        if self.stations < 2 or self.spanwise % (self.stations - 1):
+            raise InputError(f"resolution {self.name!r}: spanwise ({self.spanwise}) must be a "
+                             f"multiple of stations - 1 ({self.stations - 1})")
+        if self.kept_beats >= self.beats:
+            raise InputError(f"resolution {self.name!r}: kept_beats ({self.kept_beats}) must be "
+                             f"< beats ({self.beats}): the first wingbeat starts from rest")
+        if self.max_wake_beats is not None and not self.max_wake_beats > 0:
+            raise InputError(f"resolution {self.name!r}: max_wake_beats must be > 0 or None")
+
+    @property
+    def max_wake_rows(self) -> int | None:
+        """Wake rows kept by the solver (``None``: all)."""
+        if self.max_wake_beats is None:
+            return None
+        return max(1, round(self.max_wake_beats * self.steps_per_beat))
+
+
+#: The named resolutions (production: chosen by the resolution study, see the README).
+RESOLUTIONS = {
+    "tiny": Resolution("tiny", 3, 6, 4, 24, 3, 2),
+    "coarse": Resolution("coarse", 6, 12, 7, 40, 3, 2),
+    "production": Resolution("production", 8, 16, 9, 60, 4, 2),
+}
+
+
+def resolution(spec: str | Resolution) -> Resolution:
+    """A resolution by name (:data:`RESOLUTIONS`) or as given.
+
+    Parameters
+    ----------
+    spec : str or Resolution
+        Name or resolution.
+
+    Returns
+    -------
+    Resolution
+        The resolution.
+
+    Raises
+    ------
+    InputError
+        For an unknown name.
+    """
+    if isinstance(spec, Resolution):
+        return spec
+    try:
+        return RESOLUTIONS[spec]
+    except KeyError:
+        raise InputError(f"--resolution: unknown resolution {spec!r}; known: "
+                         f"{', '.join(RESOLUTIONS)}") from None
+
+
+@dataclass(frozen=True)
+class CaseDefinition:
+    """What a generated case is: name, kinematics and flight condition (picklable).
+
+    Parameters
+    ----------
+    name : str
+        Case name (file stem).
+    kinematics : WingKinematics
+        Eq 2.1 kinematics of the right wing.
+    climb_speed : float, optional
+        Slow climb [m/s], lab +Z: the freestream is ``(0, 0, -climb_speed)``, > 0
+        (the solver needs one).
+    density : float, optional
+        Air density [kg/m^3].
+    description : str, optional
+        Free text (the family and variant).
+    parameters : dict, optional
+        The family parameters that made ``kinematics`` (provenance only).
+    """
+
+    name: str
+    kinematics: WingKinematics
+    climb_speed: float = 0.3
+    density: float = AIR_DENSITY
+    description: str = ""
+    parameters: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.name or any(c in self.name for c in "/\\\0") or self.name.startswith("."):
+            raise InputError(f"case name {self.name!r}: must be a plain file stem")
+        if not (math.isfinite(self.climb_speed) and self.climb_speed > 0):
+            raise InputError(f"case {self.name!r}: climb_speed must be > 0 m/s (the solver "
+                             f"needs a freestream), got {self.climb_speed!r}")
+        if not (math.isfinite(self.density) and self.density > 0):
+            raise InputError(f"case {self.name!r}: density must be > 0, got {self.density!r}")
+
+
+def solver_version() -> str:
+    """The installed PteraSoftware version (``InputError`` if it is missing).
+
+    Returns
+    -------
+    str
+        Version string.
+    """
+    from importlib import metadata
+    try:
+        return metadata.version("pterasoftware")
+    except metadata.PackageNotFoundError:
+        raise InputError("mjflap generate needs PteraSoftware: pip install 'mjflap[uvlm]' "
+                         "and pip install --no-deps pterasoftware==5.1.0") from None
+
+
+def definition_hash(definition: CaseDefinition, res: Resolution, version: str) -> str:
+    """Hash of what makes a case: kinematics, flight condition, resolution, solver.
+
+    The kinematics enter through their eq 2.1 angles on 64 phases of a wingbeat
+    (17 significant digits), frequency and stroke-plane angle, so equal motions hash
+    alike however they are represented.
+
+    Parameters
+    ----------
+    definition : CaseDefinition
+        The case.
+    res : Resolution
+        The resolution.
+    version : str
+        Solver version.
+
+    Returns
+    -------
+    str
+        Hex SHA-256.
+    """
+    kin = definition.kinematics
+    state = kin.sample(64, 1)
+    payload = {
+        "generator": GENERATOR_VERSION, "solver": "pterasoftware", "version": version,
+        "frequency": repr(float(kin.frequency)),
+        "theta_sp": repr(float(kin.stroke_plane_angle)),
+        "angles": [[repr(float(v)) for v in a] for a in state.angles],
+        "climb": repr(float(definition.climb_speed)),
+        "density": repr(float(definition.density)), "name": definition.name,
+        "resolution": asdict(res),
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def planform_table(stations: int) -> dict:
+    """The hawkmoth wing on ``stations`` radial stations, as the solver meshes it.
+
+    Beta-distributed chord (:func:`mjflap.core.wing.beta_chord`, r1 = 0.44, r2 =
+    0.51) on equally spaced stations, root and tip chords raised to 5 % of the mean
+    chord (the solver needs chords > 0), then scaled so the trapezoid area is R c_m
+    (R = 48.3 mm, c_m = 18.3 mm, Nakata et al. 2015 Table 1); feathering axis at the
+    quarter chord.
+
+    Parameters
+    ----------
+    stations : int
+        Number of stations (>= 2).
+
+    Returns
+    -------
+    dict
+        ``r_m``, ``chord_m``, ``leading_edge_m`` lists (plain format 2.1), and
+        ``name``, ``source``.
+    """
+    r_hat = np.linspace(0.0, 1.0, stations)
+    c = np.maximum(HAWKMOTH_MEAN_CHORD * beta_chord(r_hat, HAWKMOTH_R1, HAWKMOTH_R2),
+                   0.05 * HAWKMOTH_MEAN_CHORD)
+    c *= HAWKMOTH_MEAN_CHORD / np.trapezoid(c, r_hat)
+    return {
+        "r_m": [float(v) for v in r_hat * HAWKMOTH_WING_LENGTH],
+        "chord_m": [float(v) for v in c],
+        "leading_edge_m": [float(v) for v in HAWKMOTH_AXIS_CHORD_FRACTION * c],
+        "name": "hawkmoth-uvlm",
+        "source": f"hawkmoth beta chord (r1 {HAWKMOTH_R1}, r2 {HAWKMOTH_R2}) on {stations} "
+                  "stations, end chords 5 % of c_m, axis at quarter chord",
+    }
+
+
+def solver_frame(kinematics: WingKinematics) -> np.ndarray:
+    """Rotation lab -> the solver's geometry axes G for these kinematics.
+
+    Parameters
+    ----------
+    kinematics : WingKinematics
+        Supplies theta_sp.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        ``R_y(-pi/2 - theta_sp) M``; ``v_G = frame @ v_lab``.
+    """
+    return rot_y(-math.pi / 2 - kinematics.stroke_plane_angle) @ _LAB_TO_PTERA
+
+
+def _solver_angles(kinematics: WingKinematics, frame: np.ndarray, time: np.ndarray
+                   ) -> np.ndarray:
+    """PteraSoftware intrinsic x-y-z wing angles [deg] at ``time``, shape (N, 3)."""
+    from scipy.spatial.transform import Rotation
+    rot = frame @ kinematics.evaluate(np.asarray(time, float)).rotation @ _PTERA_WING
+    return Rotation.from_matrix(rot).as_euler("XYZ", degrees=True)
+
+
+class _Waveform:
+    """One solver angle as PteraSoftware's custom spacing: f(2 pi t / T) in [-1, 1]."""
+
+    def __init__(self, kinematics, frame, index, base, amp):
+        self.k, self.frame, self.i, self.base, self.amp = kinematics, frame, index, base, amp
+        self.memo: dict[float, float] = {}  # the solver re-validates on 201 points per call
+
+    def __call__(self, x: float) -> float:
+        x = float(x)
+        if x not in self.memo:
+            t = x / (2 * math.pi) / self.k.frequency
+            a = _solver_angles(self.k, self.frame, np.array([t]))[0, self.i]
+            self.memo[x] = float((a - self.base) / self.amp)
+        return self.memo[x]
+
+
+def _wing_geometry(ps, table: dict, res: Resolution, base_angles: np.ndarray):
+    """The PteraSoftware wing (right, no symmetry) and its rotation-point offset."""
+    r, c, le = (np.array(table[k]) for k in ("r_m", "chord_m", "leading_edge_m"))
+    n = len(r)
+    sections = []
+    for i in range(n):
+        tip = i == n - 1
+        lp = (0.0, 0.0, 0.0) if i == 0 else (le[i - 1] - le[i], r[i] - r[i - 1], 0.0)
+        sections.append(ps.geometry.wing_cross_section.WingCrossSection(
+            airfoil=ps.geometry.airfoil.Airfoil(name="naca0012"),
+            num_spanwise_panels=None if tip else res.spanwise // (n - 1),
+            chord=float(c[i]), Lp_Wcsp_Lpp=lp, angles_Wcsp_to_Wcs_ixyz=(0.0, 0.0, 0.0),
+            spanwise_spacing=None if tip else "uniform"))
+    offset = np.array([le[0], r[0], 0.0])  # the pivot, from the root leading edge
+    wing = ps.geometry.wing.Wing(
+        wing_cross_sections=sections, name="right", Ler_Gs_Cgs=-offset,
+        angles_Gs_to_Wn_ixyz=base_angles, symmetric=False,
+        num_chordwise_panels=res.chordwise, chordwise_spacing="uniform")
+    return wing, sections, offset
+
+
+def _movement(ps, definition: CaseDefinition, res: Resolution, table: dict):
+    """PteraSoftware Movement of one wing following eq 2.1, and the lab -> G frame."""
+    kin = definition.kinematics
+    frame = solver_frame(kin)
+    dense = _solver_angles(kin, frame, np.arange(4096) / 4096 / kin.frequency)
+    if np.abs(dense).max() >= _ANGLE_LIMIT_DEG:
+        raise InputError(f"case {definition.name!r}: the kinematics need a solver wing angle "
+                         f"of {np.abs(dense).max():.1f} deg, beyond PteraSoftware's +-90 deg")
+    base = dense[0]
+    amp = (dense.max(0) - dense.min(0)) / 2
+    moving = amp > 1e-9
+    period = 1.0 / kin.frequency
+    wing, sections, offset = _wing_geometry(ps, table, res, base)
+    waves = tuple(_Waveform(kin, frame, i, base[i], amp[i]) if moving[i] else "sine"
+                  for i in range(3))
+    wm = ps.movements.wing_movement.WingMovement(
+        base_wing=wing,
+        wing_cross_section_movements=[
+            ps.movements.wing_cross_section_movement.WingCrossSectionMovement(
+                base_wing_cross_section=s) for s in sections],
+        ampAngles_Gs_to_Wn_ixyz=np.where(moving, amp, 0.0),
+        periodAngles_Gs_to_Wn_ixyz=np.where(moving, period, 0.0),
+        spacingAngles_Gs_to_Wn_ixyz=waves, rotationPointOffset_Gs_Ler=offset)
+    plane = ps.geometry.airplane.Airplane(wings=[wing], name="hawkmoth",
+                                          Cg_GP1_CgP1=(0.0, 0.0, 0.0))
+    am = ps.movements.airplane_movement.AirplaneMovement(base_airplane=plane,
+                                                         wing_movements=[wm])
+    air = frame @ np.array([0.0, 0.0, -definition.climb_speed])  # air velocity in G
+    op = ps.operating_point.OperatingPoint(
+        rho=definition.density, vCg__E=definition.climb_speed,
+        alpha=math.degrees(math.atan2(air[2], air[0])), beta=0.0)
+    if not np.allclose(op.vInf_GP1__E, air, rtol=0, atol=1e-12 * definition.climb_speed):
+        raise RuntimeError(f"solver freestream {op.vInf_GP1__E} is not {air}")  # pragma: no cover
+    opm = ps.movements.operating_point_movement.OperatingPointMovement(base_operating_point=op)
+    mv = ps.movements.movement.Movement(
+        airplane_movements=[am], operating_point_movement=opm, delta_time=period /
+        res.steps_per_beat, num_steps=res.steps_per_beat * res.beats,
+        max_wake_rows=res.max_wake_rows)
+    return mv, frame
+
+
+def panel_orientation(wing, frame: np.ndarray, axis_fraction: float) -> tuple[np.ndarray,
+                                                                            np.ndarray]:
+    """The wing frame rebuilt from a solver wing's panel corners, lab frame.
+
+    At every spanwise panel edge the leading and trailing corner points give the chord;
+    the feathering-axis point lies ``axis_fraction`` of the chord behind the leading
+    edge; span = root axis point -> tip axis point.
+
+    Parameters
+    ----------
+    wing : pterasoftware.geometry.wing.Wing
+        A meshed wing of one time step (``wing.panels``, shape (chordwise, spanwise)).
+    frame : ndarray, shape (3, 3)
+        Lab -> solver geometry axes (:func:`solver_frame`).
+    axis_fraction : float
+        Leading-edge distance / chord of the feathering axis (0.25 for the hawkmoth).
+
+    Returns
+    -------
+    rotation : ndarray, shape (3, 3)
+        Wing frame (eq 2.1: x to the leading edge, z span) -> lab frame.
+    pivot : ndarray, shape (3,)
+        The root axis point, lab frame [m] (the pivot: should be 0).
+    """
+    p = wing.panels
+    lead = np.array([p[0, j].Flpp_GP1_CgP1 for j in range(p.shape[1])]
+                    + [p[0, -1].Frpp_GP1_CgP1])
+    trail = np.array([p[-1, j].Blpp_GP1_CgP1 for j in range(p.shape[1])]
+                     + [p[-1, -1].Brpp_GP1_CgP1])
+    axis = (lead + axis_fraction * (trail - lead)) @ frame  # lab frame
+    span = axis[-1] - axis[0]
+    span /= np.linalg.norm(span)
+    chord = ((trail - lead) @ frame).sum(0)
+    chord -= span * (chord @ span)
+    chord /= np.linalg.norm(chord)
+    x = -chord
+    return np.column_stack([x, np.cross(span, x), span]), axis[0]
+
+
+def run_uvlm(definition: CaseDefinition, res: Resolution) -> dict:
+    """Run the solver on one case.
+
+    Parameters
+    ----------
+    definition : CaseDefinition
+        The case.
+    res : Resolution
+        The resolution.
+
+    Returns
+    -------
+    dict
+        ``time`` (S,) [s]; ``force``, ``moment`` (S, 3) lab frame [N, N m] about the
+        pivot; ``orientation_error`` (max abs entry of panel rotation - eq 2.1 rotation
+        over all steps), ``pivot_error`` [m]; ``wall_s``; ``table`` (planform).
+    """
+    import pterasoftware as ps
+    table = planform_table(res.stations)
+    mv, frame = _movement(ps, definition, res, table)
+    problem = ps.problems.UnsteadyProblem(movement=mv, only_final_results=False)
+    solver = ps.unsteady_ring_vortex_lattice_method.UnsteadyRingVortexLatticeMethodSolver(
+        unsteady_problem=problem)
+    t0 = time.perf_counter()
+    solver.run(prescribed_wake=False, calculate_streamlines=False, show_progress=False)
+    wall = time.perf_counter() - t0
+    steps = len(solver.steady_problems)
+    t = np.arange(steps) / (res.steps_per_beat * definition.kinematics.frequency)
+    truth = definition.kinematics.evaluate(t).rotation
+    force, moment = np.zeros((steps, 3)), np.zeros((steps, 3))
+    orient_err = pivot_err = 0.0
+    for k, sp in enumerate(solver.steady_problems):
+        wing = sp.airplanes[0].wings[0]
+        rot, pivot = panel_orientation(wing, frame, HAWKMOTH_AXIS_CHORD_FRACTION)
+        orient_err = max(orient_err, float(np.abs(rot - truth[k]).max()))
+        pivot_err = max(pivot_err, float(np.abs(pivot).max()))
+        panels = np.ravel(wing.panels)
+        if panels[0].forces_GP1 is None:
+            continue  # steps before the solver's first results step carry no loads
+        force[k] = sum(q.forces_GP1 for q in panels) @ frame
+        moment[k] = sum(q.moments_GP1_CgP1 for q in panels) @ frame
+    return {"time": t, "force": force, "moment": moment, "orientation_error": orient_err,
+            "pivot_error": pivot_err, "wall_s": wall, "table": table, "frame": frame}
+
+
+def case_paths(name: str, output_dir: str | Path) -> tuple[Path, Path]:
+    """The ``.csv`` and ``.json`` paths of case ``name`` in ``output_dir``.
+
+    Parameters
+    ----------
+    name : str
+        Case name.
+    output_dir : str or Path
+        Folder.
+
+    Returns
+    -------
+    csv_path, json_path : Path
+        The two files.
+    """
+    out = Path(output_dir)
+    return out / f"{name}.csv", out / f"{name}.json"
+
+
+def finished_hash(json_path: Path) -> str | None:
+    """The definition hash a finished case records (None when absent or unreadable).
+
+    Parameters
+    ----------
+    json_path : Path
+        The case's JSON.
+
+    Returns
+    -------
+    str or None
+        ``meta.definition_hash``.
+    """
+    try:
+        meta = json.loads(json_path.read_text()).get("meta", {})
+    except (OSError, ValueError):
+        return None
+    h = meta.get("definition_hash")
+    return h if isinstance(h, str) and json_path.with_suffix(".csv").is_file() else None
+
+
+def cycle_statistics(time: np.ndarray, force: np.ndarray, power: np.ndarray,
+                     frequency: float, steps_per_beat: int) -> dict:
+    """Per-wingbeat means of the kept beats and their beat-to-beat scatter.
+
+    Parameters
+    ----------
+    time : ndarray, shape (S,)
+        Kept sample times (whole beats, half-open) [s].
+    force : ndarray, shape (S, 3)
+        Lab-frame force [N]; lift = Z.
+    power : ndarray, shape (S,)
+        Aerodynamic power [W] (eq 2.14).
+    frequency : float
+        Wingbeat frequency [Hz].
+    steps_per_beat : int
+        Samples per wingbeat.
+
+    Returns
+    -------
+    dict
+        ``beats`` (their start times [s]), ``lift_N``, ``thrust_y_N``, ``power_W`` per
+        beat, the means over the beats, and ``lift_change`` / ``power_change``: the
+        largest deviation of one beat's mean from the kept-beat mean, relative to that
+        mean (the cycle-to-cycle change).
+    """
+    beats = len(time) // steps_per_beat
+    per = lambda x: x[: beats * steps_per_beat].reshape(beats, steps_per_beat).mean(1)  # noqa: E731
+    lift, fy, pw = per(force[:, 2]), per(force[:, 1]), per(power)
+
+    def change(v):
+        m = v.mean()
+        return float(np.abs(v - m).max() / abs(m)) if m != 0 else float("inf")
+
+    return {"beat_start_s": [float(time[i * steps_per_beat]) for i in range(beats)],
+            "lift_N": lift.tolist(), "force_y_N": fy.tolist(), "power_W": pw.tolist(),
+            "mean_lift_N": float(lift.mean()), "mean_power_W": float(pw.mean()),
+            "lift_change": change(lift), "power_change": change(pw),
+            "frequency_hz": float(frequency)}
+
+
+def _write_atomic(csv_path: Path, json_path: Path, csv_text: str, json_text: str) -> None:
+    """Write both files under temporary names, then rename: the JSON last."""
+    tmp = [p.with_name(f".{p.name}.{os.getpid()}.partial") for p in (csv_path, json_path)]
+    tmp[0].write_text(csv_text)
+    tmp[1].write_text(json_text)
+    os.replace(tmp[0], csv_path)
+    os.replace(tmp[1], json_path)
+
+
+def _csv_text(t, angles, force, moment, power) -> str:
+    """The plain-format CSV text of one right wing."""
+    header = ["time_s", "right_phi_rad", "right_theta_rad", "right_alpha_rad",
+              *(f"right_force_{a}_N" for a in "xyz"), *(f"right_moment_{a}_Nm" for a in "xyz"),
+              "power_W"]
+    cols = np.column_stack([t, *angles, force, moment, power])
+    rows = [",".join(header)] + [",".join(repr(float(v)) for v in r) for r in cols]
+    return "\n".join(rows) + "\n"
+
+
+def _meta(definition: CaseDefinition, res: Resolution, version: str, digest: str, run: dict,
+          stats: dict) -> dict:
+    """The ``meta`` object of a generated case: solver, settings, checks, statistics."""
+    return {
+        "generator": f"mjflap.cases.uvlm v{GENERATOR_VERSION}",
+        "definition_hash": digest,
+        "solver": "PteraSoftware UnsteadyRingVortexLatticeMethodSolver (free wake)",
+        "solver_version": version,
+        "fidelity": "attached potential flow (no leading-edge vortex, inviscid): a "
+                    "mid-fidelity reference, not CFD",
+        "settings": {**asdict(res), "max_wake_rows": res.max_wake_rows,
+                     "prescribed_wake": False, "chordwise_spacing": "uniform",
+                     "spanwise_spacing": "uniform", "airfoil": "naca0012 mean camber line "
+                     "(flat plate)", "wings": "one right wing, no mirror image",
+                     "climb_speed_m_s": definition.climb_speed},
+        "kept": f"wingbeats {res.beats - res.kept_beats + 1}..{res.beats} of {res.beats} "
+                "(the first start from rest)",
+        "power": "eq 2.14 aerodynamic power -M . omega (lab frame, moment about the pivot)",
+        "checks": {"orientation_error": run["orientation_error"],
+                   "pivot_error_m": run["pivot_error"]},
+        "cycle_statistics": stats,
+        "parameters": definition.parameters,
+        "solver_wall_s": round(run["wall_s"], 2),
+    }
+
+
+def generate_case(definition: CaseDefinition, resolution_spec: str | Resolution,
+                  output_dir: str | Path, *, overwrite: bool = False) -> Path:
+    """Make one plain-format case with the UVLM solver (skipped when already finished).
+
+    A pure function of picklable arguments (for a Dask or multiprocessing mapper). The
+    case is finished when ``<name>.json`` records the same :func:`definition_hash`
+    (kinematics, flight condition, resolution, solver version); both files are written
+    under temporary names and renamed, the JSON last, so a partial case never looks
+    finished.
+
+    Parameters
+    ----------
+    definition : CaseDefinition
+        The case.
+    resolution_spec : str or Resolution
+        ``tiny``, ``coarse``, ``production`` or a :class:`Resolution`.
+    output_dir : str or Path
+        Folder of the case files (created).
+    overwrite : bool, optional
+        Replace a case of the same name made from another definition (default: refuse).
+
+    Returns
+    -------
+    Path
+        The case's JSON file.
+
+    Raises
+    ------
+    InputError
+        If a different case of that name exists and ``overwrite`` is false, the solver
+        is missing, or the kinematics are beyond the solver's angle range.
+    RuntimeError
+        If the solver's panel geometry departs from eq 2.1 by more than 1e-9.
+    """
+    res = resolution(resolution_spec)
+    version = solver_version()
+    digest = definition_hash(definition, res, version)
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, json_path = case_paths(definition.name, out)
+    done = finished_hash(json_path)
+    if done == digest:
+        return json_path
+    if (done is not None or csv_path.exists()) and not overwrite:
+        raise InputError(f"{json_path}: a case {definition.name!r} made from another "
+                         "definition exists; not overwritten (pass --overwrite)")
+    run = run_uvlm(definition, res)
+    if run["orientation_error"] > 1e-9 or run["pivot_error"] > 1e-12:
+        raise RuntimeError(f"case {definition.name!r}: solver wing pose departs from eq 2.1 "
+                           f"by {run['orientation_error']:.2e} (pivot {run['pivot_error']:.2e} m)")
+    kin = definition.kinematics
+    first = (res.beats - res.kept_beats) * res.steps_per_beat
+    t = run["time"][first:]
+    state = kin.evaluate(t)
+    omega_lab = np.einsum("nij,nj->ni", state.rotation, state.angular_velocity)
+    force, moment = run["force"][first:], run["moment"][first:]
+    power = -np.einsum("ni,ni->n", moment, omega_lab)
+    stats = cycle_statistics(t, force, power, kin.frequency, res.steps_per_beat)
+    table = run["table"]
+    area = float(np.trapezoid(table["chord_m"], table["r_m"]))
+    case = {
+        "format": "mjflap-plain-case", "format_version": 1, "name": definition.name,
+        "description": (definition.description or definition.name)
+        + "; PteraSoftware UVLM, attached flow (not CFD)",
+        "density_kg_m3": definition.density, "wing_length_m": table["r_m"][-1],
+        "mean_chord_m": area / table["r_m"][-1], "frequency_hz": kin.frequency,
+        "stroke_plane_angle_rad": kin.stroke_plane_angle, "sides": ["right"],
+        "freestream_m_s": [0.0, 0.0, -definition.climb_speed], "vertical": [0.0, 0.0, 1.0],
+        "periodic": True, "planform": table,
+        "meta": _meta(definition, res, version, digest, run, stats),
+    }
+    _write_atomic(csv_path, json_path, _csv_text(t, state.angles, force, moment, power),
+                  json.dumps(case, indent=1) + "\n")
+    return json_path

@@ -1,0 +1,122 @@
+"""``mjflap generate``: write a family of plain-format cases with the UVLM solver.
+
+The work is :func:`mjflap.cases.families.generate_family` (serial here); a finished case
+(same definition hash) is skipped, so an interrupted run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from mjflap.errors import InputError
+
+__all__ = ["add_generate_parser", "cmd_generate"]
+
+
+def _only(text: str | None) -> list[str] | None:
+    """``--only a,b c`` -> ['a', 'b', 'c'] (None when not given)."""
+    if text is None:
+        return None
+    names = [n.strip() for part in text for n in part.split(",") if n.strip()]
+    if not names:
+        raise InputError("--only: no case names given")
+    return names
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    """Run ``mjflap generate``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``family``, ``resolution``, ``only``, ``output``, ``overwrite``, ``list``,
+        ``json``.
+
+    Returns
+    -------
+    int
+        0 when every case is written (or was already).
+    """
+    from mjflap.cases.families import family, generate_family, select
+    from mjflap.cases.uvlm import (
+        case_paths,
+        definition_hash,
+        finished_hash,
+        resolution,
+        solver_version,
+    )
+
+    definitions = select(family(args.family), _only(args.only))
+    res = resolution(args.resolution)
+    if args.list:
+        for d in definitions:
+            print(f"{d.name}: {d.description}")
+        return 0
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--output {out}: exists and is not a folder")
+    version = solver_version()
+    done = [d for d in definitions
+            if finished_hash(case_paths(d.name, out)[1]) == definition_hash(d, res, version)]
+    print(f"mjflap generate: {len(definitions)} case(s), {len(done)} already finished, "
+          f"resolution {res.name}, PteraSoftware {version} -> {out}", file=sys.stderr)
+    t0 = time.perf_counter()
+    count = iter(range(1, len(definitions) + 1))
+
+    def serial(func, items):
+        for d in items:
+            path = func(d)
+            print(f"mjflap generate: [{next(count)}/{len(definitions)}] {d.name} "
+                  f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+            yield path
+
+    paths = generate_family(definitions, res, out, mapper=serial, overwrite=args.overwrite)
+    rows = []
+    for p in paths:
+        stats = json.loads(p.read_text())["meta"]["cycle_statistics"]
+        rows.append({"case": p.stem, "json": str(p), "mean_lift_N": stats["mean_lift_N"],
+                     "mean_power_W": stats["mean_power_W"], "lift_change": stats["lift_change"],
+                     "power_change": stats["power_change"]})
+    if args.json:
+        print(json.dumps({"resolution": res.name, "solver_version": version, "cases": rows},
+                         indent=1))
+        return 0
+    for r in rows:
+        print(f"{r['case']:18s} lift {1e3 * r['mean_lift_N']:7.3f} mN  power "
+              f"{1e3 * r['mean_power_W']:7.3f} mW  beat-to-beat {100 * r['lift_change']:.1f} % "
+              f"/ {100 * r['power_change']:.1f} %")
+    return 0
+
+
+def add_generate_parser(sub) -> None:
+    """Register ``mjflap generate`` on the ``mjflap`` subparsers.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The command line's subparsers.
+    """
+    from mjflap.cases.uvlm import RESOLUTIONS
+
+    g = sub.add_parser(
+        "generate", help="write plain-format hawkmoth cases with the PteraSoftware UVLM "
+        "(attached flow, mid-fidelity)",
+        description="FAMILY: paper29 (the 29 cases of Nakata et al. 2015 §2.3) or a JSON / "
+        "TOML family file of HoverParameters values. Finished cases (same kinematics, "
+        "resolution and solver version) are skipped: a stopped run resumes.")
+    g.add_argument("family", metavar="FAMILY", help="paper29 or a family file (.json, .toml)")
+    g.add_argument("--resolution", default="coarse", choices=list(RESOLUTIONS),
+                   help="tiny (seconds, for CI), coarse or production (default coarse)")
+    g.add_argument("--only", nargs="+", metavar="NAME", help="only these cases (names, "
+                   "space or comma separated)")
+    g.add_argument("--output", default=".", metavar="DIR", help="folder of the case files "
+                   "(created; default: the current directory)")
+    g.add_argument("--overwrite", action="store_true", help="replace cases of the same name "
+                   "made from another definition")
+    g.add_argument("--list", action="store_true", help="list the family's cases and exit")
+    g.add_argument("--json", action="store_true", help="print the cases' means as JSON")
+    g.set_defaults(func=cmd_generate)
