@@ -730,6 +730,8 @@ def build_parser() -> argparse.ArgumentParser:
     from mjflap.cli.fly import FlyHooks, add_fly_parser
 
     add_fly_parser(sub, FlyHooks(add_log_arguments, flight_log, trim_model))  # mjflap.sim
+    from mjflap.cli.generate import add_generate_parser  # mjflap generate (UVLM cases)
+    add_generate_parser(sub)
     from mjflap.cli.montecarlo import add_montecarlo_parser
     from mjflap.cli.sweep import add_sweep_parser
 
