@@ -234,3 +234,28 @@ def test_cli_sweep_and_montecarlo_on_a_scheduler_equal_serial(client, tmp_path):
     assert code == 2 and err.count("\n") == 1 and "nosuch" in err
     code, _, err = _cli(["validate", "--fit", "bumblebee_forward", "--serial"])
     assert code == 2 and "--subsample" in err
+
+
+def test_tiny_generation_and_fit_on_the_cluster(client, tmp_path):
+    """CI's generation path: `mjflap generate --resolution tiny` on the LocalCluster
+    (one task per case), the same case generated serially is the same data, and the
+    cases fit and validate through the ordinary `validate --fit` path."""
+    pytest.importorskip("pterasoftware")
+    dist, ser = tmp_path / "dist", tmp_path / "serial"
+    code, out, err = _cli(["generate", "paper29", "--only", "base,iv_amp1.2",
+                           "--resolution", "tiny", "--output", str(dist), "--json",
+                           "--scheduler", client.scheduler.address])
+    assert code == 0, err
+    assert [c["case"] for c in json.loads(out)["cases"]] == ["base", "iv_amp1.2"]
+    code, _, err = _cli(["generate", "paper29", "--only", "iv_amp1.2", "--resolution", "tiny",
+                         "--output", str(ser), "--serial"])
+    assert code == 0, err
+    assert (dist / "iv_amp1.2.csv").read_bytes() == (ser / "iv_amp1.2.csv").read_bytes()
+    a, b = (json.loads((d / "iv_amp1.2.json").read_text()) for d in (dist, ser))
+    a["meta"].pop("solver_wall_s"), b["meta"].pop("solver_wall_s")
+    assert a == b
+    code, out, err = _cli(["validate", "--fit", str(dist / "base.json"),
+                           str(dist / "iv_amp1.2.json"), "--json"])
+    assert code == 0, err
+    fitted = json.loads(out)
+    assert set(fitted["ciqsm"]["cases"]) == {"base", "iv_amp1.2"}

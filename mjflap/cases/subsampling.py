@@ -1,4 +1,4 @@
-"""The compiled trials of the fig 9 sub-sampling protocol (:func:`mjflap.cases.validation.subsample`).
+"""The compiled trials of the fig 9 sub-sampling protocol (validation.subsample).
 
 One trial fits the CIQSM on a random K-subset of the n cases and predicts all
 of them: it sums the subset's cached normal matrices (eq 2.9: the 9x9 force

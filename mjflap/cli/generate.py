@@ -1,6 +1,8 @@
 """``mjflap generate``: write a family of plain-format cases with the UVLM solver.
 
-The work is :func:`mjflap.cases.families.generate_family` (serial here); a finished case
+The work is :func:`mjflap.cases.families.generate_family`, one task per case on the
+batch engine (:mod:`mjflap.batch`: a Dask LocalCluster by default, ``--scheduler``,
+or ``--serial``), each case written by its task as it finishes; a finished case
 (same definition hash) is skipped, so an interrupted run resumes where it stopped.
 """
 
@@ -67,14 +69,17 @@ def cmd_generate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     count = iter(range(1, len(definitions) + 1))
 
-    def serial(func, items):
-        for d in items:
-            path = func(d)
-            print(f"mjflap generate: [{next(count)}/{len(definitions)}] {d.name} "
-                  f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-            yield path
+    def finished(i: int, path) -> None:  # each case on disk as its task ends
+        print(f"mjflap generate: [{next(count)}/{len(definitions)}] {definitions[i].name} "
+              f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
 
-    paths = generate_family(definitions, res, out, mapper=serial, overwrite=args.overwrite)
+    from mjflap.cli.sweep import batch_engine
+
+    args.no_progress = args.no_progress or not args.progress  # per-case lines instead
+    with batch_engine("generate", args) as engine:  # mjflap.batch: Dask, or --serial
+        paths = generate_family(definitions, res, out, overwrite=args.overwrite,
+                                mapper=lambda f, items: engine.map(f, items, on_result=finished,
+                                                                   name="generate"))
     rows = []
     for p in paths:
         stats = json.loads(p.read_text())["meta"]["cycle_statistics"]
@@ -119,4 +124,7 @@ def add_generate_parser(sub) -> None:
                    "made from another definition")
     g.add_argument("--list", action="store_true", help="list the family's cases and exit")
     g.add_argument("--json", action="store_true", help="print the cases' means as JSON")
+    from mjflap.cli.sweep import add_batch_options
+
+    add_batch_options(g)  # where the cases are solved (mjflap.batch)
     g.set_defaults(func=cmd_generate)
