@@ -139,7 +139,7 @@ def run_block(data: SubsampleData, block: tuple[int, int, int, int], min_pcc_cas
     return k, offset, out
 
 
-@njit(inline="always")
+@njit(inline="always", error_model="numpy")
 def _cholesky_solve(gs, bs, m, x, d, up, y):  # pragma: no cover - compiled
     """Solve the packed symmetric system by Jacobi-equilibrated Cholesky into x;
     False when a pivot is not above PIVOT_TOLERANCE (rank deficient).
@@ -183,9 +183,10 @@ def _cholesky_solve(gs, bs, m, x, d, up, y):  # pragma: no cover - compiled
     return True
 
 
-@njit(inline="always")
+@njit(inline="always", error_model="numpy")
 def _scores(sel, t, pred, truth, with_pcc, out, row):  # pragma: no cover - compiled
-    """Mean relative error over held-out cases into out[row, t], PCC into out[row + 2, t]."""
+    """Mean relative error over held-out cases into out[row, t], PCC into out[row + 2, t]
+    (NaN where the held-out values do not vary: 0 / 0, numpy's error model)."""
     n = sel.shape[1]
     m = 0
     err = 0.0
@@ -216,7 +217,7 @@ def _scores(sel, t, pred, truth, with_pcc, out, row):  # pragma: no cover - comp
     out[row + 2, t] = sab / np.sqrt(saa * sbb)
 
 
-@njit(nogil=True)
+@njit(nogil=True, error_model="numpy")
 def _trials(sel, systems, mf, mt, mv, mp, tv, tp, with_pcc, out):  # pragma: no cover
     """All trials of a block (see :func:`run_block`); systems[c] holds case c's
     packed force matrix, force rhs, packed torque matrix and torque rhs, summed
