@@ -216,7 +216,8 @@ def sweep(coeffs: CoefficientSet, axes: Sequence[tuple[str, np.ndarray]], *,
 
 
 def plot_sweep(result: SweepResult, path: str) -> None:
-    """Maps (two swept parameters) or curves (one) of mean force and power.
+    """Maps (two swept parameters) or curves (one) of mean force and power; on the
+    maps a white line where the force equals the paper's moth's weight.
 
     Parameters
     ----------
@@ -250,6 +251,9 @@ def plot_sweep(result: SweepResult, path: str) -> None:
             y = result.axes[names[1]]
             cs = ax.contourf(x, y, values.T, levels=20, cmap="viridis")
             fig.colorbar(cs, ax=ax, label=label)
+            weight = PAPER_MOTH_MASS * GRAVITY
+            if result.force.min() < weight < result.force.max():  # where the moth is held up
+                ax.contour(x, y, result.force.T, levels=[weight], colors="w", linewidths=1.5)
             ax.set_ylabel(f"{names[1]}" + (" [Hz]" if names[1] == "f" else " [rad]"))
         ax.set_xlabel(f"{names[0]}" + (" [Hz]" if names[0] == "f" else " [rad]"))
     fig.suptitle(f"eq 4.1 sweep, {result.coefficients} (others at Table 2; cf. Nakata et al. "

@@ -7,7 +7,7 @@ import argparse
 import json
 
 from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs
-from mjflap.cli.sweep import add_batch_options, batch_engine, parse_number
+from mjflap.cli.sweep import add_batch_options, batch_engine, hawkmoth_coefficients, parse_number
 
 __all__ = ["add_montecarlo_parser", "cmd_montecarlo"]
 
@@ -38,10 +38,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         tilt_limit=parse_number(args.tilt_limit, "--tilt-limit", math.ulp(0.0)),
         model=args.model)
     spec.check()
-    if args.aero not in ("bem",) and not args.aero.startswith("ciqsm-"):
-        from mjflap.cli.sweep import hawkmoth_coefficients
-
-        hawkmoth_coefficients(args.aero, "--aero")  # a bad file: bad input, before flying
+    hawkmoth_coefficients(args.aero, "--aero")  # a bad set or file: bad input, before flying
     with batch_engine("montecarlo", args) as engine:
         out = run_ensemble(spec, mapper=engine)
         out["engine"] = engine.describe()
