@@ -11,7 +11,11 @@ warmed (each worker has imported mjflap and loaded its compiled kernels) before
 the clock starts, so the time is the sweep's; the tasks are chunks of grid
 points sized to about 4 per worker (overheads small against the work).
 ``identical``: the two runs' force and power maps are equal bit for bit.
-``speedup`` = ``serial_s`` / ``distributed_s`` (best of ``--repeat``).
+``speedup`` = ``serial_s`` / ``distributed_s`` (best of ``--repeat``). On a
+shared machine the wall times measure the other load too; ``cpu_speedup`` =
+``serial_cpu_s`` / the busiest worker's CPU seconds over the same sweep (mean
+of the repeats) is the speedup the work itself allows when the cores are free
+(it counts the engine's per-task work on the workers, not the waiting).
 
 ``--quick``: a tiny grid (seconds), numbers not for reporting. Nothing is
 written anywhere; the results go to stdout.
@@ -64,7 +68,9 @@ def main(argv: list[str] | None = None) -> None:
         return sweep.sweep(cs, axes, samples=samples, mapper=mapper, points_per_task=per_task)
 
     run(map)  # compile / load the kernels here
+    c0 = time.process_time()
     serial_s, serial = _best(lambda: run(map), repeat)
+    serial_cpu_s = (time.process_time() - c0) / repeat
     from distributed import Client, LocalCluster
 
     with local_worker_environment():  # the same workers as mjflap's default engine
@@ -73,7 +79,10 @@ def main(argv: list[str] | None = None) -> None:
     with cluster, Client(cluster) as client:
         engine = Engine(client=client)
         sweep.sweep(cs, axes[:1], samples=50, mapper=engine, points_per_task=1)  # warm
+        before = client.run(time.process_time)
         distributed_s, dist = _best(lambda: run(engine), repeat)
+        after = client.run(time.process_time)
+    worker_cpu_s = [(after[w] - before[w]) / repeat for w in sorted(after)]
     out = {
         "workers": args.workers,
         "grid_points": n * n,
@@ -82,6 +91,9 @@ def main(argv: list[str] | None = None) -> None:
         "serial_s": serial_s,
         "distributed_s": distributed_s,
         "speedup": serial_s / distributed_s,
+        "serial_cpu_s": serial_cpu_s,
+        "worker_cpu_s": worker_cpu_s,
+        "cpu_speedup": serial_cpu_s / max(worker_cpu_s),
         "identical": bool(np.array_equal(serial.force, dist.force)
                           and np.array_equal(serial.power, dist.power)),
         "quick": bool(args.quick),

@@ -54,15 +54,21 @@ def local_worker_environment():
     array above 128 KiB is mmap'ed and page-faulted afresh: a tethered wingbeat
     at 4000 samples ran ~20-50 % slower in a worker than in this process.
 
+    The workers' statistical profiler (a thread sampling every task's stack
+    every 10 ms, for the dashboard) is off too: the tasks here are long
+    numerical loops, and the sampling cost CPU time in every worker.
+
     Returns
     -------
     contextlib.AbstractContextManager
-        ``dask.config.set`` of ``distributed.nanny.pre-spawn-environ``.
+        ``dask.config.set`` of ``distributed.nanny.pre-spawn-environ`` and
+        ``distributed.worker.profile.enabled``.
     """
     import dask.config
 
     one = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
-    return dask.config.set({"distributed.nanny.pre-spawn-environ": one})
+    return dask.config.set({"distributed.nanny.pre-spawn-environ": one,
+                            "distributed.worker.profile.enabled": False})
 
 
 class Engine:
