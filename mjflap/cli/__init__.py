@@ -121,13 +121,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def _subsample(args: argparse.Namespace, fit, sizes: list[int], trials: int):
     """The fig 9 protocol on Dask (mjflap.batch): a LocalCluster by default when
-    there is more than one block of trials, else in this process."""
+    there are more trials in all than one block, else in this process."""
     from mjflap.cases import validation
     from mjflap.cli.sweep import batch_engine
 
-    blocks = len(sizes) * -(-trials // SUBSAMPLE_BLOCK)
-    if blocks == 1 and not (args.scheduler or args.workers):
-        args.serial = True  # one task: a cluster would only add its start-up
+    if len(sizes) * trials <= SUBSAMPLE_BLOCK and not (args.scheduler or args.workers):
+        args.serial = True  # under a second of work: a cluster would only add its start-up
     validation.subsample(fit, sizes, 1, seed=args.seed)  # bad sizes: bad input, up front
     with batch_engine("validate", args) as engine:
         return validation.subsample(fit, sizes, trials, seed=args.seed,
