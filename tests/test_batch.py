@@ -259,3 +259,14 @@ def test_tiny_generation_and_fit_on_the_cluster(client, tmp_path):
     assert code == 0, err
     fitted = json.loads(out)
     assert set(fitted["ciqsm"]["cases"]) == {"base", "iv_amp1.2"}
+
+
+def test_cli_validate_subsample_on_a_scheduler_equals_serial(client):
+    fit = ["validate", "--fit", "musca_phi129.76_phim10.34_dTau0.00",
+           "musca_phi120.00_phim20.00_dTau0.05", "--subsample", "1", "--trials", "25000",
+           "--seed", "4", "--json"]
+    code, out, err = _cli([*fit, "--scheduler", client.scheduler.address, "--no-progress"])
+    assert code == 0, err
+    code, out2, err = _cli([*fit, "--serial"])
+    assert code == 0, err
+    assert out == out2 and json.loads(out)["subsampling"]["1"]["trials"] == 25000
