@@ -175,7 +175,7 @@ def test_subsample_trial_is_an_explicit_fit(family):
 
 def test_montecarlo_distributed_equals_serial(engine):
     spec = montecarlo.EnsembleSpec(members=3, seed=5, wingbeats=0.5, gust_sigma=0.2,
-                                   rate_sigma=1.0)
+                                   rate_sigma=1.0, start="keyframe")
     serial = montecarlo.run_ensemble(spec)
     dist = montecarlo.run_ensemble(spec, mapper=engine)
     assert json.dumps(serial) == json.dumps(dist)
@@ -222,7 +222,8 @@ def test_cli_sweep_and_montecarlo_on_a_scheduler_equal_serial(client, tmp_path):
     assert a.pop("engine").startswith("dask") and b.pop("engine") == "serial"
     a.pop("plot")
     assert a == b and (tmp_path / "map.png").stat().st_size > 0
-    mc = ["montecarlo", "--members", "2", "--wingbeats", "0.25", "--seed", "1", "--json"]
+    mc = ["montecarlo", "--members", "2", "--wingbeats", "0.25", "--seed", "1", "--json",
+          "--start", "keyframe", "--gust-sigma", "0.1"]
     code, out, err = _cli([*mc, "--scheduler", address])
     assert code == 0, err
     a = json.loads(out)

@@ -1,15 +1,22 @@
 """Monte Carlo ensembles of free flights: perturbed starts and gusts, seeded per member.
 
-Member ``i`` of an ensemble flies the free hawkmoth in MuJoCo
-(:func:`mjflap.sim.load_simulation`, from the hover keyframe with the chosen
-kinematics and coefficients) for a fixed number of wingbeats. Its randomness
-comes from ``numpy.random.default_rng([seed, i])`` alone, drawn in a fixed
-order: the wind (mean + sigma x standard normal, world frame [m/s], steady over
-the flight: a gust the insect flies into at t = 0), then the body's linear
-velocity perturbation [m/s] and angular velocity perturbation [rad/s] (added to
-the free joint's qvel through :meth:`~mjflap.sim.Simulation.set_state`). So a
-member's flight does not depend on which worker flies it, or when: a
-distributed ensemble equals a serial one bit for bit.
+Member ``i`` of an ensemble flies the free hawkmoth in MuJoCo for a fixed
+number of wingbeats, from one of two starts:
+
+* ``orbit`` (default): the periodic hover orbit (:mod:`mjflap.flight.orbit`,
+  solved once in this process and read from its on-disk cache by every worker,
+  bit-identical), the body state perturbed (``PeriodicTrim.simulation``:
+  u, v, w [m/s] and p, q, r [rad/s] of the paper's stability axes), in still
+  air (the orbit is a still-air orbit: no wind or gusts);
+* ``keyframe``: :func:`mjflap.sim.load_simulation` from the hover keyframe with
+  the chosen kinematics, in a steady wind of the mean plus a gust draw (world
+  frame [m/s], met at t = 0), the free joint's linear and angular velocity
+  perturbed through :meth:`~mjflap.sim.Simulation.set_state`.
+
+Its randomness comes from ``numpy.random.default_rng([seed, i])`` alone, drawn
+in a fixed order: 3 wind normals, 3 velocity normals, 3 rate normals, each
+scaled by its sigma. So a member's flight does not depend on which worker flies
+it, or when: a distributed ensemble equals a serial one bit for bit.
 
 Per member: the *divergence time*, the first recorded time at which the body's
 attitude has turned by more than ``tilt_limit`` from its start (None when it
@@ -20,9 +27,11 @@ ensemble summary gives their quartiles and the fraction that diverged.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -48,9 +57,10 @@ class EnsembleSpec:
     aero : str
         ``bem``, a built-in CIQSM set or a coefficient file.
     wind : tuple of float
-        Mean wind, world frame [m/s].
+        Mean wind, world frame [m/s] (``keyframe`` start only).
     gust_sigma : float
-        Standard deviation of each wind component about the mean [m/s].
+        Standard deviation of each wind component about the mean [m/s]
+        (``keyframe`` start only).
     velocity_sigma : float
         Standard deviation of each body linear velocity component at release [m/s].
     rate_sigma : float
@@ -58,7 +68,9 @@ class EnsembleSpec:
     tilt_limit : float
         Attitude change from the start that counts as divergence [rad].
     model : str or None
-        Model file (default the packaged hawkmoth).
+        Model file (default the packaged hawkmoth; ``keyframe`` start only).
+    start : str
+        ``orbit`` or ``keyframe`` (module doc).
     """
 
     members: int = 16
@@ -67,11 +79,12 @@ class EnsembleSpec:
     kinematics: str = "hawkmoth-hover"
     aero: str = "bem"
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gust_sigma: float = 0.1
+    gust_sigma: float = 0.0
     velocity_sigma: float = 0.01
     rate_sigma: float = 0.5
     tilt_limit: float = 0.5
     model: str | None = None
+    start: str = "orbit"
 
     def check(self) -> None:
         """Refuse impossible values (one line naming the option).
@@ -95,6 +108,52 @@ class EnsembleSpec:
             raise InputError(f"--wind must be 3 finite numbers [m/s], got {self.wind!r}")
         if not (0 < self.tilt_limit <= math.pi):
             raise InputError(f"--tilt-limit must lie in (0, pi] rad, got {self.tilt_limit!r}")
+        if self.start not in ("orbit", "keyframe"):
+            raise InputError(f"--start must be orbit or keyframe, got {self.start!r}")
+        if self.start == "orbit" and (any(self.wind) or self.gust_sigma
+                                      or self.model is not None
+                                      or self.kinematics != "hawkmoth-hover"):
+            raise InputError("--start orbit flies the packaged hawkmoth's still-air hover "
+                             "orbit: drop --wind/--gust-sigma/--model/--kinematics or give "
+                             "--start keyframe")
+
+
+@functools.lru_cache(maxsize=4)
+def hover_orbit(aero: str):
+    """The periodic hover orbit of the packaged hawkmoth with ``aero`` (cached per
+    process; solved once, then read from mjflap's on-disk orbit cache).
+
+    Parameters
+    ----------
+    aero : str
+        ``bem``, a built-in CIQSM set or a coefficient file.
+
+    Returns
+    -------
+    mjflap.flight.orbit.PeriodicTrim
+        Converged.
+
+    Raises
+    ------
+    SimulationError
+        If the orbit does not converge.
+    """
+    from mjflap.constants import AIR_DENSITY
+    from mjflap.core import coefficients
+    from mjflap.core.wing import hawkmoth_planform
+    from mjflap.flight.cache import cached_periodic_trim
+    from mjflap.flight.trim import trim
+    from mjflap.sim.model import DEFAULT_MODEL_PATH, load_model
+    from mjflap.sim.morphology import body_geometry, hawkmoth_morphology
+
+    cs = coefficients.load(aero, planform=hawkmoth_planform(), density=AIR_DENSITY)
+    averaged = trim(cs, geometry=body_geometry(hawkmoth_morphology()))
+    orbit, _ = cached_periodic_trim(cs, load_model(), averaged,
+                                    Path(DEFAULT_MODEL_PATH).read_bytes())
+    if not orbit.converged:
+        raise SimulationError(f"montecarlo: the periodic hover orbit did not converge "
+                              f"({orbit.reason})")
+    return orbit
 
 
 def _tilt(q0: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -128,12 +187,17 @@ def fly_member(task: tuple[EnsembleSpec, int]) -> dict:
     wind = np.asarray(spec.wind, float) + spec.gust_sigma * rng.standard_normal(3)
     dv = spec.velocity_sigma * rng.standard_normal(3)
     dw = spec.rate_sigma * rng.standard_normal(3)
-    sim = load_simulation(spec.model, spec.kinematics, spec.aero, wind=tuple(wind))
-    qadr, vadr = free_root(sim.model, "montecarlo")
-    qvel = sim.data.qvel.copy()
-    qvel[vadr:vadr + 3] += dv
-    qvel[vadr + 3:vadr + 6] += dw
-    sim.set_state(qvel=qvel)
+    if spec.start == "orbit":
+        sim = hover_orbit(spec.aero).simulation(dict(zip(("u", "v", "w", "p", "q", "r"),
+                                                         (*dv, *dw), strict=True)))
+        qadr, _ = free_root(sim.model, "montecarlo")
+    else:
+        sim = load_simulation(spec.model, spec.kinematics, spec.aero, wind=tuple(wind))
+        qadr, vadr = free_root(sim.model, "montecarlo")
+        qvel = sim.data.qvel.copy()
+        qvel[vadr:vadr + 3] += dv
+        qvel[vadr + 3:vadr + 6] += dw
+        sim.set_state(qvel=qvel)
     start = sim.data.qpos[qadr:qadr + 7].copy()
     failed = False
     try:
@@ -206,5 +270,7 @@ def run_ensemble(spec: EnsembleSpec, mapper: Callable = map) -> dict:
         :func:`summarize` of the members.
     """
     spec.check()
+    if spec.start == "orbit":
+        hover_orbit(spec.aero)  # solved (and cached on disk) here, before the workers read it
     members = list(mapper(fly_member, [(spec, i) for i in range(spec.members)]))
     return summarize(spec, members)

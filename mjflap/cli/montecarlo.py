@@ -36,7 +36,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         velocity_sigma=parse_number(args.velocity_sigma, "--velocity-sigma"),
         rate_sigma=parse_number(args.rate_sigma, "--rate-sigma"),
         tilt_limit=parse_number(args.tilt_limit, "--tilt-limit", math.ulp(0.0)),
-        model=args.model)
+        model=args.model, start=args.start)
     spec.check()
     hawkmoth_coefficients(args.aero, "--aero")  # a bad set or file: bad input, before flying
     with batch_engine("montecarlo", args) as engine:
@@ -70,10 +70,15 @@ def add_montecarlo_parser(sub) -> None:
     """
     m = sub.add_parser("montecarlo", help="an ensemble of perturbed, gusted free flights "
                        "(seeded per member): divergence time and drift, on Dask",
-                       description="Member i flies from the hover keyframe in a steady wind "
-                       "of --wind plus a N(0, --gust-sigma) draw per component, its body "
-                       "velocity and rates perturbed by N(0, --velocity-sigma) and N(0, "
-                       "--rate-sigma) draws, all from default_rng([--seed, i]).")
+                       description="Member i flies from the periodic hover orbit (--start "
+                       "orbit, still air) or from the hover keyframe in a steady wind of "
+                       "--wind plus a N(0, --gust-sigma) draw per component (--start "
+                       "keyframe), its body velocity and rates perturbed by N(0, "
+                       "--velocity-sigma) and N(0, --rate-sigma) draws, all from "
+                       "default_rng([--seed, i]).")
+    m.add_argument("--start", default="orbit", choices=("orbit", "keyframe"),
+                   help="orbit: the periodic hover orbit in still air, body state perturbed "
+                        "(default); keyframe: the hover keyframe, gusts and perturbations")
     m.add_argument("--members", default="16", metavar="N", help="ensemble size (default 16)")
     m.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     m.add_argument("--wingbeats", type=float, default=5.0,
@@ -81,11 +86,14 @@ def add_montecarlo_parser(sub) -> None:
     m.add_argument("--kinematics", default="hawkmoth-hover", choices=KINEMATICS_PRESETS,
                    help="kinematics preset (default hawkmoth-hover)")
     m.add_argument("--aero", default="bem", metavar="SET|FILE", help=AERO_HELP)
-    m.add_argument("--model", help="model file (default the packaged hawkmoth)")
+    m.add_argument("--model", help="model file (default the packaged hawkmoth; --start "
+                   "keyframe)")
     m.add_argument("--wind", type=float, nargs=3, default=[0.0, 0.0, 0.0],
-                   metavar=("X", "Y", "Z"), help="mean wind, world frame [m/s] (default 0)")
-    m.add_argument("--gust-sigma", default="0.1", metavar="S",
-                   help="standard deviation of each wind component [m/s] (default 0.1)")
+                   metavar=("X", "Y", "Z"), help="mean wind, world frame [m/s] (default 0; "
+                   "--start keyframe)")
+    m.add_argument("--gust-sigma", default="0", metavar="S",
+                   help="standard deviation of each wind component [m/s] (default 0; "
+                        "--start keyframe)")
     m.add_argument("--velocity-sigma", default="0.01", metavar="S",
                    help="standard deviation of each body velocity component at release "
                         "[m/s] (default 0.01)")
