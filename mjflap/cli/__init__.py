@@ -52,6 +52,7 @@ def _count(text: str, option: str, minimum: int) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from mjflap.cases import validation
+    from mjflap.cli.sweep import subsample_on_engine
     from mjflap.errors import InputError
 
     given = [o for o, v in (("--fit", args.fit), ("--leave-one-out", args.leave_one_out),
@@ -91,7 +92,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     elif sizes is not None:
         fit = _cases(args.fit, skip)
         validation.check_unique_names(fit, "--fit")
-        res = _subsample(args, fit, sizes, trials)
+        res = subsample_on_engine(args, fit, sizes, trials)  # mjflap.batch (cli/sweep.py)
         out = {"mode": "subsample", "subsampling": res.quartiles(), "trials": trials,
                "seed": args.seed, "cases": {p.name: validation.coverage(p) for p in fit},
                "bem": res.bem,
@@ -117,24 +118,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
     else:
         _print_validation(out)
     return 0
-
-
-def _subsample(args: argparse.Namespace, fit, sizes: list[int], trials: int):
-    """The fig 9 protocol on Dask (mjflap.batch): a LocalCluster by default when
-    there are more trials in all than one block, else in this process."""
-    from mjflap.cases import validation
-    from mjflap.cli.sweep import batch_engine
-
-    if len(sizes) * trials <= SUBSAMPLE_BLOCK and not (args.scheduler or args.workers):
-        args.serial = True  # under a second of work: a cluster would only add its start-up
-    validation.subsample(fit, sizes, 1, seed=args.seed)  # bad sizes: bad input, up front
-    with batch_engine("validate", args) as engine:
-        return validation.subsample(fit, sizes, trials, seed=args.seed,
-                                    chunk=SUBSAMPLE_BLOCK, mapper=engine)
-
-
-#: trials per --subsample task
-SUBSAMPLE_BLOCK = 20000
 
 
 def _validate_coeffs(args: argparse.Namespace, skip: int) -> dict:

@@ -3,7 +3,8 @@ eq 4.1 parameters (fig 10-like maps), on Dask (:mod:`mjflap.batch`).
 
 The shared options of every batch command (``--scheduler``, ``--workers``,
 ``--serial``, ``--progress``) and their progress bar live here too
-(:func:`add_batch_options`, :func:`batch_engine`).
+(:func:`add_batch_options`, :func:`batch_engine`), and ``validate
+--subsample``'s run on the engine (:func:`subsample_on_engine`).
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from mjflap.cli.checks import AERO_HELP, Outputs, Progress
 from mjflap.constants import AIR_DENSITY
 from mjflap.errors import InputError, MjflapError
 
-__all__ = ["add_batch_options", "add_sweep_parser", "batch_engine", "cmd_sweep",
-           "hawkmoth_coefficients", "parse_number"]
+__all__ = ["SUBSAMPLE_BLOCK", "add_batch_options", "add_sweep_parser", "batch_engine",
+           "cmd_sweep", "hawkmoth_coefficients", "parse_number", "subsample_on_engine"]
 
 #: the default map: positional amplitude [rad] x wingbeat frequency [Hz] about Table 2
 DEFAULT_AXES = ("a_p=0.8:1.3:11", "f=18:30:13")
@@ -137,6 +138,41 @@ def hawkmoth_coefficients(spec: str, option: str):
     except (OSError, ValueError, TypeError, KeyError, AttributeError, IndexError) as e:
         raise InputError(f"{option} {spec}: not a coefficient set ({type(e).__name__}: "
                          f"{e})") from None
+
+
+#: trials per ``validate --subsample`` task
+SUBSAMPLE_BLOCK = 20000
+
+
+def subsample_on_engine(args: argparse.Namespace, fit: list, sizes: list[int], trials: int):
+    """``validate --subsample``: the fig 9 protocol on the batch engine (a
+    LocalCluster by default when there are more trials in all than one block of
+    :data:`SUBSAMPLE_BLOCK`, else in this process; ``--scheduler``, ``--workers``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        validate's options (``seed`` and :func:`add_batch_options`).
+    fit : list of PreparedCase
+        The cases.
+    sizes : list of int
+        Subset sizes K.
+    trials : int
+        Trials per K.
+
+    Returns
+    -------
+    mjflap.cases.validation.SubsamplingResult
+        Equal to the serial run's, bit for bit.
+    """
+    from mjflap.cases import validation
+
+    if len(sizes) * trials <= SUBSAMPLE_BLOCK and not (args.scheduler or args.workers):
+        args.serial = True  # under a second of work: a cluster would only add its start-up
+    validation.subsample(fit, sizes, 1, seed=args.seed)  # bad sizes: bad input, up front
+    with batch_engine("validate", args) as engine:
+        return validation.subsample(fit, sizes, trials, seed=args.seed,
+                                    chunk=SUBSAMPLE_BLOCK, mapper=engine)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
