@@ -1,5 +1,7 @@
 """Regenerate the built-in CIQSM coefficient sets in mjflap/data/coefficients/
-by least-squares fits (eq 2.9-2.13) to the packaged WABBIT CFD cases.
+by least-squares fits (eq 2.9-2.13) to the packaged WABBIT CFD cases and to the
+packaged UVLM hawkmoth family (``mjflap generate paper29 --resolution production``,
+mjflap/data/uvlm/paper29/).
 
     python scripts/fit_builtin_coefficients.py                 # rewrite the shipped files
     python scripts/fit_builtin_coefficients.py --output DIR    # write them to DIR instead
@@ -14,10 +16,14 @@ with the files in the output folder and the exit status is 1 on a difference.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
+from mjflap.cases.families import paper29
 from mjflap.cases.fitting import fit_cases
+from mjflap.cases.plain import load_plain
 from mjflap.cases.wabbit import builtin_case
 
 SHIPPED = Path(__file__).resolve().parents[1] / "mjflap" / "data" / "coefficients"
@@ -28,12 +34,39 @@ SETS = {
     "ciqsm-musca": MUSCA,
     "ciqsm-wabbit": (BUMBLEBEE, *MUSCA),
 }
+#: sets fitted to a packaged generated family: name -> (family, folder of its cases)
+UVLM_SETS = {"ciqsm-hawkmoth-uvlm": ("paper29", Path(__file__).resolve().parents[1]
+                                     / "mjflap" / "data" / "uvlm" / "paper29")}
+SETS.update({k: (f"uvlm:{v[0]}",) for k, v in UVLM_SETS.items()})
 #: the set ``--quick`` fits (one case, the smallest fit)
 QUICK_SET = "ciqsm-bumblebee"
 
 
+def _uvlm_fit(name: str):
+    """Fit a set to its packaged UVLM family; provenance from the cases' own JSON."""
+    fam, folder = UVLM_SETS[name]
+    paths = [folder / f"{d.name}.json" for d in paper29()]
+    missing = [p.name for p in paths if not p.is_file()]
+    if missing:
+        raise SystemExit(f"{name}: family cases missing in {folder}: {', '.join(missing)}")
+    cs = fit_cases([load_plain(p) for p in paths], skip_cycles=0, name=name)
+    first = json.loads(paths[0].read_text())["meta"]
+    stats = [json.loads(p.read_text())["meta"]["cycle_statistics"] for p in paths]
+    return replace(cs, meta={**cs.meta, "family": f"{fam} (Nakata et al. 2015 §2.3, "
+                             f"{len(paths)} cases; mjflap generate {fam} --resolution "
+                             f"{first['settings']['name']})",
+                             "solver": first["solver"], "solver_version": first["solver_version"],
+                             "fidelity": first["fidelity"], "settings": first["settings"],
+                             "kept": first["kept"],
+                             "cycle_to_cycle_max": {
+                                 "lift": max(s["lift_change"] for s in stats),
+                                 "power": max(s["power_change"] for s in stats)}})
+
+
 def fitted_text(name: str) -> str:
-    """The JSON text of built-in set ``name`` fitted afresh (skip 1 wingbeat)."""
+    """The JSON text of built-in set ``name`` fitted afresh (skip 1 wingbeat of CFD)."""
+    if name in UVLM_SETS:
+        return _uvlm_fit(name).to_json()
     cs = fit_cases([builtin_case(c) for c in SETS[name]], skip_cycles=1, name=name)
     return cs.to_json()
 

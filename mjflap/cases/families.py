@@ -119,10 +119,10 @@ def _definition(entry: dict, base: dict, common: dict, where: str) -> CaseDefini
     kwargs = {k: _number(extra[k], where, k) for k in ("climb_speed", "density") if k in extra}
     try:
         kin = hover_kinematics(params, name=name)
+        return CaseDefinition(name=name, kinematics=kin, description=str(extra.get(
+            "description", f"{where}")), parameters=asdict(params), **kwargs)
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
-    return CaseDefinition(name=name, kinematics=kin, description=str(extra.get(
-        "description", f"{where}")), parameters=asdict(params), **kwargs)
 
 
 def family_from_file(path: str | Path) -> list[CaseDefinition]:

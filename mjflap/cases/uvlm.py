@@ -158,7 +158,7 @@ class Resolution:
 RESOLUTIONS = {
     "tiny": Resolution("tiny", 3, 6, 4, 24, 3, 2),
     "coarse": Resolution("coarse", 6, 12, 7, 40, 3, 2),
-    "production": Resolution("production", 8, 16, 9, 60, 4, 2),
+    "production": Resolution("production", 6, 12, 7, 40, 6, 4),
 }
 
 
@@ -467,8 +467,10 @@ def run_uvlm(definition: CaseDefinition, res: Resolution) -> dict:
     -------
     dict
         ``time`` (S,) [s]; ``force``, ``moment`` (S, 3) lab frame [N, N m] about the
-        pivot; ``orientation_error`` (max abs entry of panel rotation - eq 2.1 rotation
-        over all steps), ``pivot_error`` [m]; ``wall_s``; ``table`` (planform).
+        pivot; ``panel_rotation`` (S, 3, 3), the wing frame rebuilt from the solver's
+        panels (:func:`panel_orientation`); ``orientation_error`` (its max abs entry
+        difference from eq 2.1's rotation over all steps), ``pivot_error`` [m];
+        ``wall_s``; ``table`` (planform); ``frame`` (lab -> solver axes).
     """
     import pterasoftware as ps
     table = planform_table(res.stations)
@@ -483,18 +485,19 @@ def run_uvlm(definition: CaseDefinition, res: Resolution) -> dict:
     t = np.arange(steps) / (res.steps_per_beat * definition.kinematics.frequency)
     truth = definition.kinematics.evaluate(t).rotation
     force, moment = np.zeros((steps, 3)), np.zeros((steps, 3))
-    orient_err = pivot_err = 0.0
+    rotation = np.zeros((steps, 3, 3))
+    pivot_err = 0.0
     for k, sp in enumerate(solver.steady_problems):
         wing = sp.airplanes[0].wings[0]
-        rot, pivot = panel_orientation(wing, frame, HAWKMOTH_AXIS_CHORD_FRACTION)
-        orient_err = max(orient_err, float(np.abs(rot - truth[k]).max()))
+        rotation[k], pivot = panel_orientation(wing, frame, HAWKMOTH_AXIS_CHORD_FRACTION)
         pivot_err = max(pivot_err, float(np.abs(pivot).max()))
         panels = np.ravel(wing.panels)
         if panels[0].forces_GP1 is None:
             continue  # steps before the solver's first results step carry no loads
         force[k] = sum(q.forces_GP1 for q in panels) @ frame
         moment[k] = sum(q.moments_GP1_CgP1 for q in panels) @ frame
-    return {"time": t, "force": force, "moment": moment, "orientation_error": orient_err,
+    return {"time": t, "force": force, "moment": moment, "panel_rotation": rotation,
+            "orientation_error": float(np.abs(rotation - truth).max()),
             "pivot_error": pivot_err, "wall_s": wall, "table": table, "frame": frame}
 
 

@@ -1,0 +1,214 @@
+"""mjflap generate: UVLM hawkmoth cases (mjflap.cases.uvlm / families, cli/generate).
+
+Independent truths: the eq 2.1 kinematics (the wing's pose rebuilt from the solver's
+own panel corners must equal them), eq 2.14 recomputed from the written moments and
+the analytic angular velocity, a quasi-steady model of the same motion (frames and
+signs: a permuted axis or a flipped sign would decorrelate it), and the CIQSM fit
+beating the BEM on the generated family through the same fitting code as the CFD
+sets. The family-file readers need no solver.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mjflap.cases.families import family, family_from_file, paper29, select
+from mjflap.core.kinematics import variant_family
+from mjflap.errors import InputError
+
+TINY_CASES = ("base", "i_K1", "v_freq1.2")
+
+
+# --------------------------------------------------------------------------
+# families (no solver needed)
+# --------------------------------------------------------------------------
+
+def test_paper29_is_the_kinematics_family():
+    defs = paper29()
+    kins = list(variant_family())
+    assert [d.name for d in defs] == [k.name for k in kins] and len(defs) == 29
+    assert all(d.kinematics == k for d, k in zip(defs, kins, strict=True))
+    assert len({d.name for d in defs}) == 29
+
+
+def test_family_file_json_and_toml(tmp_path):
+    js = tmp_path / "f.json"
+    js.write_text(json.dumps({"family": "x", "base": {"frequency": 25.0}, "climb_speed": 0.4,
+                              "cases": [{"name": "a"}, {"name": "b", "stroke_amplitude": 1.8,
+                                                        "climb_speed": 0.2}]}))
+    tm = tmp_path / "f.toml"
+    tm.write_text('family = "x"\nclimb_speed = 0.4\n[base]\nfrequency = 25.0\n'
+                  '[[cases]]\nname = "a"\n[[cases]]\nname = "b"\nstroke_amplitude = 1.8\n'
+                  'climb_speed = 0.2\n')
+    for p in (js, tm):
+        a, b = family(str(p))
+        assert (a.name, b.name) == ("a", "b")
+        assert a.kinematics.frequency == 25.0 and a.climb_speed == 0.4
+        assert b.climb_speed == 0.2 and b.parameters["stroke_amplitude"] == 1.8
+        phi = b.kinematics.evaluate(np.array([0.0])).angles[0][0]
+        assert phi == pytest.approx(0.9)  # a0 + A/2 cos 0
+
+
+@pytest.mark.parametrize("body, words", [
+    ({"cases": [{"name": "a", "freqency": 3}]}, "freqency"),
+    ({"cases": [{"name": "a", "frequency": "fast"}]}, "frequency"),
+    ({"cases": [{"name": "a"}, {"name": "a"}]}, "duplicate"),
+    ({"cases": []}, "cases"),
+    ({"cases": [{"frequency": 20}]}, "name"),
+    ({"cases": [{"name": "a", "climb_speed": 0.0}]}, "climb_speed"),
+    ({"cases": [{"name": "a", "midstroke_aoa": 2.0}]}, "midstroke_aoa"),
+])
+def test_family_file_refusals(tmp_path, body, words):
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(body))
+    with pytest.raises(InputError, match=words) as err:
+        family_from_file(p)
+    assert "\n" not in str(err.value) and str(p) in str(err.value)
+
+
+def test_select_and_unknown_family():
+    assert [d.name for d in select(paper29(), ["i_K1", "base"])] == ["base", "i_K1"]
+    with pytest.raises(InputError, match="nope"):
+        select(paper29(), ["nope"])
+    with pytest.raises(InputError, match="paper29"):
+        family("paper30")
+
+
+# --------------------------------------------------------------------------
+# the solver (skipped without PteraSoftware)
+# --------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def tiny_family(tmp_path_factory):
+    pytest.importorskip("pterasoftware")
+    from mjflap.cases.families import generate_family
+    out = tmp_path_factory.mktemp("tiny")
+    calls = []
+
+    def recording_mapper(func, items):  # what a distributed mapper receives
+        for d in items:
+            calls.append(d.name)
+            yield pickle.loads(pickle.dumps(func))(pickle.loads(pickle.dumps(d)))
+
+    defs = select(paper29(), TINY_CASES)
+    paths = generate_family(defs, "tiny", out, mapper=recording_mapper)
+    assert calls == list(TINY_CASES)
+    return out, paths, defs
+
+
+def test_pose_from_panels_is_eq21():
+    pytest.importorskip("pterasoftware")
+    from mjflap.cases.uvlm import RESOLUTIONS, run_uvlm
+    d = select(paper29(), ["iv_amp1.2"])[0]  # the widest stroke of the family
+    run = run_uvlm(d, RESOLUTIONS["tiny"])
+    truth = d.kinematics.evaluate(run["time"]).rotation
+    assert np.abs(run["panel_rotation"] - truth).max() <= 1e-9
+    assert run["orientation_error"] <= 1e-9
+    assert run["pivot_error"] <= 1e-12
+    # the check tells conventions apart: deviation theta of the opposite sign
+    k = d.kinematics
+    flipped = replace(k, elevation=replace(k.elevation, b=tuple(-v for v in k.elevation.b)))
+    assert np.abs(run["panel_rotation"] - flipped.evaluate(run["time"]).rotation).max() > 1e-2
+
+
+def test_cases_load_and_record_provenance(tiny_family):
+    from mjflap.cases.plain import load_plain
+    _, paths, defs = tiny_family
+    for p, d in zip(paths, defs, strict=True):
+        meta = json.loads(p.read_text())
+        assert meta["sides"] == ["right"] and meta["periodic"] is True
+        assert set(meta["planform"]) >= {"r_m", "chord_m", "leading_edge_m"}
+        m = meta["meta"]
+        assert m["solver_version"] == "5.1.0" or m["solver_version"]
+        assert m["settings"]["chordwise"] == 3 and "definition_hash" in m
+        stats = m["cycle_statistics"]
+        assert len(stats["lift_N"]) == 2 and np.isfinite(stats["lift_change"])
+        assert m["checks"]["orientation_error"] <= 1e-9
+        case = load_plain(p)
+        assert case.periodic and case.frequency == d.kinematics.frequency
+        assert case.wing_length == pytest.approx(48.3e-3)
+        assert case.mean_chord == pytest.approx(18.3e-3)
+
+
+def test_power_is_minus_moment_dot_omega(tiny_family):
+    _, paths, defs = tiny_family
+    for p, d in zip(paths, defs, strict=True):
+        data = np.genfromtxt(p.with_suffix(".csv"), delimiter=",", names=True)
+        state = d.kinematics.evaluate(data["time_s"])
+        omega = np.einsum("nij,nj->ni", state.rotation, state.angular_velocity)
+        moment = np.column_stack([data[f"right_moment_{a}_Nm"] for a in "xyz"])
+        power = -np.einsum("ni,ni->n", moment, omega)
+        scale = np.abs(power).max()
+        assert np.abs(power - data["power_W"]).max() <= 1e-12 * scale
+        assert np.mean(data["power_W"]) > 0  # the wing works on the air
+
+
+def test_frames_and_signs_against_quasi_steady(tiny_family):
+    """Lab-frame loads correlate with a quasi-steady model of the same motion."""
+    from mjflap.cases.plain import load_plain
+    from mjflap.core import coefficients
+    from mjflap.core.aero import evaluate_state
+    _, paths, defs = tiny_family
+    case = load_plain(paths[0])
+    cs = coefficients.load("ciqsm-musca", case.planform, case.density)
+    kin = defs[0].kinematics
+    qs = evaluate_state(cs, kin.evaluate(case.time))
+    w = case.wings[0]
+    for i in range(3):  # force X (lateral), Y (fore-aft), Z (lift)
+        r = np.corrcoef(w.force[:, i], qs.force[:, i])[0, 1]
+        assert r > 0.6, (i, r)
+    assert np.corrcoef(w.power, qs.power)[0, 1] > 0.6
+    assert w.force[:, 2].mean() > 0  # lift is up (+Z)
+
+
+def test_resume_skips_and_refuses_other_definitions(tiny_family):
+    from mjflap.cases.uvlm import generate_case
+    out, paths, defs = tiny_family
+    stamp = [p.stat().st_mtime_ns for p in paths]
+    (out / ".base.json.123.partial").write_text("{}")  # a crashed writer's leftover
+    again = [generate_case(d, "tiny", out) for d in defs]
+    assert again == paths and [p.stat().st_mtime_ns for p in paths] == stamp
+    other = replace(defs[0], climb_speed=0.5)
+    with pytest.raises(InputError, match="another definition"):
+        generate_case(other, "tiny", out)
+
+
+def test_repeatable(tiny_family, tmp_path):
+    """The same definition gives the same bytes (a distributed run equals a serial one)."""
+    from mjflap.cases.uvlm import generate_case
+    out, paths, defs = tiny_family
+    p = generate_case(defs[0], "tiny", tmp_path)
+    assert p.with_suffix(".csv").read_bytes() == paths[0].with_suffix(".csv").read_bytes()
+    a, b = (json.loads(q.read_text()) for q in (p, paths[0]))
+    a["meta"].pop("solver_wall_s"), b["meta"].pop("solver_wall_s")
+    assert a == b
+
+
+def test_family_fits_through_the_same_code(tiny_family):
+    """The CIQSM fitted to the generated family beats the BEM on it (eq 2.15)."""
+    from mjflap.cases.fitting import fit_cases, prepare
+    from mjflap.cases.plain import load_plain
+    from mjflap.cases.validation import validate
+    _, paths, _ = tiny_family
+    cases = [load_plain(p) for p in paths]
+    cs = fit_cases(cases, name="tiny-uvlm")
+    assert np.all(np.isfinite(cs.force)) and np.all(np.isfinite(cs.torque))
+    out = validate([prepare(c) for c in cases])
+    assert out["ciqsm"]["force_error"] < out["bem"]["force_error"]
+    assert out["ciqsm"]["force_pcc"] > out["bem"]["force_pcc"]
+
+
+def test_cli_generate(tiny_family, capsys):
+    from mjflap.cli import main
+    out, _, _ = tiny_family
+    assert main(["generate", "paper29", "--resolution", "tiny", "--only", "base,i_K1",
+                 "--output", str(out), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert [c["case"] for c in got["cases"]] == ["base", "i_K1"]
+    assert main(["generate", "paper29", "--only", "nope", "--output", str(out)]) == 2
+    assert "nope" in capsys.readouterr().err
