@@ -59,6 +59,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise InputError(f"--output {out}: exists and is not a folder")
+    if not out.exists() and not out.absolute().parent.is_dir():
+        raise InputError(f"--output {out}: folder {out.absolute().parent} does not exist")
     version = solver_version()
     done = [d for d in definitions
             if finished_hash(case_paths(d.name, out)[1]) == definition_hash(d, res, version)]
@@ -114,7 +116,7 @@ def add_generate_parser(sub) -> None:
     g.add_argument("--only", nargs="+", metavar="NAME", help="only these cases (names, "
                    "space or comma separated)")
     g.add_argument("--output", default=".", metavar="DIR", help="folder of the case files "
-                   "(created; default: the current directory)")
+                   "(created inside an existing folder; default: the current directory)")
     g.add_argument("--overwrite", action="store_true", help="replace cases of the same name "
                    "made from another definition")
     g.add_argument("--list", action="store_true", help="list the family's cases and exit")
