@@ -24,6 +24,7 @@ from pathlib import Path
 from mjflap.cases.families import paper29
 from mjflap.cases.fitting import fit_cases
 from mjflap.cases.plain import load_plain
+from mjflap.cases.uvlm import ROUGHNESS_LIMIT, lift_roughness
 from mjflap.cases.wabbit import builtin_case
 
 SHIPPED = Path(__file__).resolve().parents[1] / "mjflap" / "data" / "coefficients"
@@ -42,22 +43,43 @@ SETS.update({k: (f"uvlm:{v[0]}",) for k, v in UVLM_SETS.items()})
 QUICK_SET = "ciqsm-bumblebee"
 
 
-def _uvlm_fit(name: str):
-    """Fit a set to its packaged UVLM family; provenance from the cases' own JSON."""
+def uvlm_family(name: str) -> tuple[list[Path], dict[str, float]]:
+    """The packaged family of a UVLM set: the cases fitted, and those left out.
+
+    A case whose lift record is erratic (:func:`mjflap.cases.uvlm.lift_roughness`
+    above ROUGHNESS_LIMIT: the free wake broke down) is left out, named with its
+    roughness in the set's provenance.
+    """
     fam, folder = UVLM_SETS[name]
     paths = [folder / f"{d.name}.json" for d in paper29()]
     missing = [p.name for p in paths if not p.is_file()]
     if missing:
         raise SystemExit(f"{name}: family cases missing in {folder}: {', '.join(missing)}")
+    rough = {}
+    for p in paths:
+        kept = len(json.loads(p.read_text())["meta"]["cycle_statistics"]["lift_N"])
+        lift = load_plain(p).wings[0].force[:-1, 2]  # the closing row repeats the first
+        rough[p.stem] = lift_roughness(lift, kept)
+    left_out = {k: v for k, v in rough.items() if v > ROUGHNESS_LIMIT}
+    return [p for p in paths if p.stem not in left_out], left_out
+
+
+def _uvlm_fit(name: str):
+    """Fit a set to its packaged UVLM family; provenance from the cases' own JSON."""
+    fam, _ = UVLM_SETS[name]
+    paths, left_out = uvlm_family(name)
     cs = fit_cases([load_plain(p) for p in paths], skip_cycles=0, name=name)
     first = json.loads(paths[0].read_text())["meta"]
     stats = [json.loads(p.read_text())["meta"]["cycle_statistics"] for p in paths]
     return replace(cs, meta={**cs.meta, "family": f"{fam} (Nakata et al. 2015 §2.3, "
-                             f"{len(paths)} cases; mjflap generate {fam} --resolution "
+                             f"{len(paths)} cases fitted; mjflap generate {fam} --resolution "
                              f"{first['settings']['name']})",
                              "solver": first["solver"], "solver_version": first["solver_version"],
                              "fidelity": first["fidelity"], "settings": first["settings"],
                              "kept": first["kept"],
+                             "left_out_erratic_wake": {
+                                 "cases": left_out, "criterion": f"lift roughness > "
+                                 f"{ROUGHNESS_LIMIT} (mjflap.cases.uvlm.lift_roughness)"},
                              "cycle_to_cycle_max": {
                                  "lift": max(s["lift_change"] for s in stats),
                                  "power": max(s["power_change"] for s in stats)}})

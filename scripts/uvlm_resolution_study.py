@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from mjflap.cases.families import paper29
-from mjflap.cases.uvlm import Resolution, generate_case
+from mjflap.cases.uvlm import Resolution, generate_case, lift_roughness
 
 #: (chordwise, spanwise, stations, steps per beat, max wake beats); the first is the
 #: production mesh and step (production itself runs 6 wingbeats and keeps 4).
@@ -48,8 +48,7 @@ def study(settings, output: Path, beats: int = 5, kept: int = 3) -> list[dict]:
         stats = meta["cycle_statistics"]
         lift = np.genfromtxt(path.with_suffix(".csv"), delimiter=",",
                              names=True)["right_force_z_N"]
-        spec = np.abs(np.fft.rfft(lift - lift.mean())) ** 2  # harmonics h = index / kept
-        rough = float(np.sqrt(spec[10 * kept + 1:].sum() / spec.sum()))
+        rough = lift_roughness(lift, kept)
         rows.append({"setting": label, "panels": nc * ns, "steps_per_beat": spb,
                      "max_wake_beats": wake, "roughness": rough,
                      "mean_lift_N": stats["mean_lift_N"],

@@ -212,3 +212,15 @@ def test_cli_generate(tiny_family, capsys):
     assert [c["case"] for c in got["cases"]] == ["base", "i_K1"]
     assert main(["generate", "paper29", "--only", "nope", "--output", str(out)]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_lift_roughness_tells_smooth_from_erratic():
+    """Low harmonics are smooth (0 to rounding); a record with spikes is not."""
+    from mjflap.cases.uvlm import ROUGHNESS_LIMIT, lift_roughness
+    beats, spb = 4, 40
+    tau = np.arange(beats * spb) / spb
+    smooth = 6e-3 + 5e-3 * np.cos(4 * np.pi * tau) + 1e-3 * np.sin(2 * np.pi * 7 * tau)
+    assert lift_roughness(smooth, beats) < 1e-12
+    spiky = smooth.copy()
+    spiky[[37, 91, 140]] += [3e-2, -4e-2, 2e-2]  # vortex-panel encounters
+    assert lift_roughness(spiky, beats) > ROUGHNESS_LIMIT

@@ -73,11 +73,13 @@ from mjflap.errors import InputError
 __all__ = [
     "GENERATOR_VERSION",
     "RESOLUTIONS",
+    "ROUGHNESS_LIMIT",
     "CaseDefinition",
     "Resolution",
     "case_paths",
     "definition_hash",
     "generate_case",
+    "lift_roughness",
     "panel_orientation",
     "planform_table",
     "resolution",
@@ -95,6 +97,30 @@ _LAB_TO_PTERA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 _PTERA_WING = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
 #: PteraSoftware's wing angles must lie in [-90, 90] deg (geometry/wing.py).
 _ANGLE_LIMIT_DEG = 90.0
+#: :func:`lift_roughness` above which a case's free wake has gone erratic. Measured on
+#: the paper29 base case (scripts/uvlm_resolution_study.py): smooth, beat-repeatable
+#: records 0.07-0.12; records with lift spikes and drifting beat means 0.22-0.33.
+ROUGHNESS_LIMIT = 0.2
+
+
+def lift_roughness(lift: np.ndarray, beats: int) -> float:
+    """How erratic a lift record is: its content above the 10th wingbeat harmonic.
+
+    Parameters
+    ----------
+    lift : ndarray, shape (S,)
+        Lift (or any load) over ``beats`` whole wingbeats, uniform samples.
+    beats : int
+        Wingbeats in the record.
+
+    Returns
+    -------
+    float
+        RMS of the harmonics above 10 / RMS of the fluctuation (0: smooth).
+    """
+    spec = np.abs(np.fft.rfft(lift - lift.mean())) ** 2  # harmonic h = index / beats
+    total = spec.sum()
+    return float(np.sqrt(spec[10 * beats + 1:].sum() / total)) if total > 0 else 0.0
 
 
 @dataclass(frozen=True)
@@ -561,10 +587,11 @@ def cycle_statistics(time: np.ndarray, force: np.ndarray, power: np.ndarray,
     Returns
     -------
     dict
-        ``beats`` (their start times [s]), ``lift_N``, ``thrust_y_N``, ``power_W`` per
-        beat, the means over the beats, and ``lift_change`` / ``power_change``: the
+        ``beat_start_s`` (start times [s]), ``lift_N``, ``force_y_N``, ``power_W`` per
+        beat, the means over the beats, ``lift_change`` / ``power_change``: the
         largest deviation of one beat's mean from the kept-beat mean, relative to that
-        mean (the cycle-to-cycle change).
+        mean (the cycle-to-cycle change), and ``lift_roughness``
+        (:func:`lift_roughness`; above :data:`ROUGHNESS_LIMIT` the wake went erratic).
     """
     beats = len(time) // steps_per_beat
     per = lambda x: x[: beats * steps_per_beat].reshape(beats, steps_per_beat).mean(1)  # noqa: E731
@@ -575,6 +602,7 @@ def cycle_statistics(time: np.ndarray, force: np.ndarray, power: np.ndarray,
         return float(np.abs(v - m).max() / abs(m)) if m != 0 else float("inf")
 
     return {"beat_start_s": [float(time[i * steps_per_beat]) for i in range(beats)],
+            "lift_roughness": lift_roughness(force[: beats * steps_per_beat, 2], beats),
             "lift_N": lift.tolist(), "force_y_N": fy.tolist(), "power_W": pw.tolist(),
             "mean_lift_N": float(lift.mean()), "mean_power_W": float(pw.mean()),
             "lift_change": change(lift), "power_change": change(pw),

@@ -35,7 +35,7 @@ KINEMATICS_PRESETS = ("hawkmoth-hover", "table2")
 HOVER_FIELDS = ("frequency", "stroke_amplitude", "mean_stroke", "midstroke_aoa",
                 "rotation_sharpness", "rotation_phase", "elevation_amplitude",
                 "stroke_plane_angle")
-COEFFICIENT_SETS = ("bem", "ciqsm-bumblebee", "ciqsm-musca", "ciqsm-wabbit")
+COEFFICIENT_SETS = ("bem", "ciqsm-bumblebee", "ciqsm-hawkmoth-uvlm", "ciqsm-musca", "ciqsm-wabbit")
 AERO_HELP = ("coefficients: " + ", ".join(COEFFICIENT_SETS) + " (built in) or a coefficient "
               "JSON file (default bem)")
 _PLOT_HINT = "pip install matplotlib (or: pip install 'mjflap[plot]')"
