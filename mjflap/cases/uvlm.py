@@ -73,11 +73,13 @@ from mjflap.errors import InputError
 __all__ = [
     "GENERATOR_VERSION",
     "RESOLUTIONS",
+    "ROUGHNESS_LIMIT",
     "CaseDefinition",
     "Resolution",
     "case_paths",
     "definition_hash",
     "generate_case",
+    "lift_roughness",
     "panel_orientation",
     "planform_table",
     "resolution",
@@ -95,6 +97,30 @@ _LAB_TO_PTERA = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 _PTERA_WING = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
 #: PteraSoftware's wing angles must lie in [-90, 90] deg (geometry/wing.py).
 _ANGLE_LIMIT_DEG = 90.0
+#: :func:`lift_roughness` above which a case's free wake has gone erratic. Measured on
+#: the paper29 base case (scripts/uvlm_resolution_study.py): smooth, beat-repeatable
+#: records 0.07-0.12; records with lift spikes and drifting beat means 0.22-0.33.
+ROUGHNESS_LIMIT = 0.2
+
+
+def lift_roughness(lift: np.ndarray, beats: int) -> float:
+    """How erratic a lift record is: its content above the 10th wingbeat harmonic.
+
+    Parameters
+    ----------
+    lift : ndarray, shape (S,)
+        Lift (or any load) over ``beats`` whole wingbeats, uniform samples.
+    beats : int
+        Wingbeats in the record.
+
+    Returns
+    -------
+    float
+        RMS of the harmonics above 10 / RMS of the fluctuation (0: smooth).
+    """
+    spec = np.abs(np.fft.rfft(lift - lift.mean())) ** 2  # harmonic h = index / beats
+    total = spec.sum()
+    return float(np.sqrt(spec[10 * beats + 1:].sum() / total)) if total > 0 else 0.0
 
 
 @dataclass(frozen=True)
@@ -158,7 +184,7 @@ class Resolution:
 RESOLUTIONS = {
     "tiny": Resolution("tiny", 3, 6, 4, 24, 3, 2),
     "coarse": Resolution("coarse", 6, 12, 7, 40, 3, 2),
-    "production": Resolution("production", 8, 16, 9, 60, 4, 2),
+    "production": Resolution("production", 6, 12, 7, 40, 6, 4),
 }
 
 
@@ -467,8 +493,10 @@ def run_uvlm(definition: CaseDefinition, res: Resolution) -> dict:
     -------
     dict
         ``time`` (S,) [s]; ``force``, ``moment`` (S, 3) lab frame [N, N m] about the
-        pivot; ``orientation_error`` (max abs entry of panel rotation - eq 2.1 rotation
-        over all steps), ``pivot_error`` [m]; ``wall_s``; ``table`` (planform).
+        pivot; ``panel_rotation`` (S, 3, 3), the wing frame rebuilt from the solver's
+        panels (:func:`panel_orientation`); ``orientation_error`` (its max abs entry
+        difference from eq 2.1's rotation over all steps), ``pivot_error`` [m];
+        ``wall_s``; ``table`` (planform); ``frame`` (lab -> solver axes).
     """
     import pterasoftware as ps
     table = planform_table(res.stations)
@@ -483,18 +511,19 @@ def run_uvlm(definition: CaseDefinition, res: Resolution) -> dict:
     t = np.arange(steps) / (res.steps_per_beat * definition.kinematics.frequency)
     truth = definition.kinematics.evaluate(t).rotation
     force, moment = np.zeros((steps, 3)), np.zeros((steps, 3))
-    orient_err = pivot_err = 0.0
+    rotation = np.zeros((steps, 3, 3))
+    pivot_err = 0.0
     for k, sp in enumerate(solver.steady_problems):
         wing = sp.airplanes[0].wings[0]
-        rot, pivot = panel_orientation(wing, frame, HAWKMOTH_AXIS_CHORD_FRACTION)
-        orient_err = max(orient_err, float(np.abs(rot - truth[k]).max()))
+        rotation[k], pivot = panel_orientation(wing, frame, HAWKMOTH_AXIS_CHORD_FRACTION)
         pivot_err = max(pivot_err, float(np.abs(pivot).max()))
         panels = np.ravel(wing.panels)
         if panels[0].forces_GP1 is None:
             continue  # steps before the solver's first results step carry no loads
         force[k] = sum(q.forces_GP1 for q in panels) @ frame
         moment[k] = sum(q.moments_GP1_CgP1 for q in panels) @ frame
-    return {"time": t, "force": force, "moment": moment, "orientation_error": orient_err,
+    return {"time": t, "force": force, "moment": moment, "panel_rotation": rotation,
+            "orientation_error": float(np.abs(rotation - truth).max()),
             "pivot_error": pivot_err, "wall_s": wall, "table": table, "frame": frame}
 
 
@@ -558,10 +587,11 @@ def cycle_statistics(time: np.ndarray, force: np.ndarray, power: np.ndarray,
     Returns
     -------
     dict
-        ``beats`` (their start times [s]), ``lift_N``, ``thrust_y_N``, ``power_W`` per
-        beat, the means over the beats, and ``lift_change`` / ``power_change``: the
+        ``beat_start_s`` (start times [s]), ``lift_N``, ``force_y_N``, ``power_W`` per
+        beat, the means over the beats, ``lift_change`` / ``power_change``: the
         largest deviation of one beat's mean from the kept-beat mean, relative to that
-        mean (the cycle-to-cycle change).
+        mean (the cycle-to-cycle change), and ``lift_roughness``
+        (:func:`lift_roughness`; above :data:`ROUGHNESS_LIMIT` the wake went erratic).
     """
     beats = len(time) // steps_per_beat
     per = lambda x: x[: beats * steps_per_beat].reshape(beats, steps_per_beat).mean(1)  # noqa: E731
@@ -572,6 +602,7 @@ def cycle_statistics(time: np.ndarray, force: np.ndarray, power: np.ndarray,
         return float(np.abs(v - m).max() / abs(m)) if m != 0 else float("inf")
 
     return {"beat_start_s": [float(time[i * steps_per_beat]) for i in range(beats)],
+            "lift_roughness": lift_roughness(force[: beats * steps_per_beat, 2], beats),
             "lift_N": lift.tolist(), "force_y_N": fy.tolist(), "power_W": pw.tolist(),
             "mean_lift_N": float(lift.mean()), "mean_power_W": float(pw.mean()),
             "lift_change": change(lift), "power_change": change(pw),
