@@ -78,6 +78,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from mjflap.cli.sweep import batch_engine
 
     args.no_progress = args.no_progress or not args.progress  # per-case lines instead
+    if len(definitions) - len(done) <= 1 and not (args.scheduler or args.workers):
+        args.serial = True  # one case to solve: a cluster would only add its start-up
     with batch_engine("generate", args) as engine:  # mjflap.batch: Dask, or --serial
         paths = generate_family(definitions, res, out, overwrite=args.overwrite,
                                 mapper=lambda f, items: engine.map(f, items, on_result=finished,
