@@ -60,6 +60,7 @@ def _count(text: str, option: str, minimum: int) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from mjflap.cases import validation
+    from mjflap.cli.sweep import subsample_on_engine
     from mjflap.errors import InputError
 
     given = [o for o, v in (("--fit", args.fit), ("--leave-one-out", args.leave_one_out),
@@ -76,6 +77,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise InputError(f"{option} goes with {' or '.join(allowed)}, not {mode}")
     if args.plot and not args.subsample:
         raise InputError("--plot draws the --subsample histograms; give --subsample K1,K2,...")
+    if (args.scheduler or args.workers or args.serial) and not args.subsample:
+        raise InputError("--scheduler, --workers and --serial say where --subsample runs; "
+                         "give --subsample K1,K2,...")
     skip = _count(args.skip_cycles, "--skip-cycles", 0)
     trials = _count(args.trials, "--trials", 1)
     sizes = None
@@ -99,7 +103,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     elif sizes is not None:
         fit = _cases(args.fit, skip, exact)
         validation.check_unique_names(fit, "--fit")
-        res = validation.subsample(fit, sizes, trials, seed=args.seed)
+        res = subsample_on_engine(args, fit, sizes, trials)  # mjflap.batch (cli/sweep.py)
         out = {"mode": "subsample", "subsampling": res.quartiles(), "trials": trials,
                "fit": options.record(),
                "seed": args.seed, "cases": {p.name: validation.coverage(p) for p in fit},
@@ -712,6 +716,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--plot", help="histogram PNG for --subsample (fig 9)")
     add_fit_arguments(v)  # beyond the paper: --match-means, --exact-rotation, ...
     v.add_argument("--json", action="store_true", help="print the result as JSON")
+    from mjflap.cli.sweep import add_batch_options
+
+    add_batch_options(v)  # where --subsample runs (mjflap.batch)
     v.set_defaults(func=cmd_validate)
 
     f = sub.add_parser("forces", help="tethered hawkmoth loads over one wingbeat")
@@ -729,6 +736,13 @@ def build_parser() -> argparse.ArgumentParser:
     from mjflap.cli.fly import FlyHooks, add_fly_parser
 
     add_fly_parser(sub, FlyHooks(add_log_arguments, flight_log, trim_model))  # mjflap.sim
+    from mjflap.cli.generate import add_generate_parser  # mjflap generate (UVLM cases)
+    add_generate_parser(sub)
+    from mjflap.cli.montecarlo import add_montecarlo_parser
+    from mjflap.cli.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)  # mjflap.batch
+    add_montecarlo_parser(sub)  # mjflap.batch
     return p
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``mjflap`` command line (errors: :func:`mjflap.cli.checks.run_command`).
