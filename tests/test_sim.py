@@ -1,5 +1,6 @@
 """The MuJoCo simulation layer, judged against MuJoCo's own dynamics and the
-standalone aerodynamic core (never against its own earlier output)."""
+standalone aerodynamic core (never against its own earlier output). The loads
+and the controls come from mjflap's engine plugins; MuJoCo steps everything."""
 
 from __future__ import annotations
 
@@ -12,10 +13,12 @@ import pytest
 from mjflap.cli import main as cli_main
 from mjflap.core import aero, coefficients
 from mjflap.core.kinematics import preset
+from mjflap.core.regressors import StripWeights
 from mjflap.core.wing import hawkmoth_planform
 from mjflap.errors import InputError, SimulationError
 from mjflap.sim import model as M
-from mjflap.sim.kernel import W_VEC, run_steps, step_kernel
+from mjflap.sim import plugin
+from mjflap.sim.injection import reference_loads
 from mjflap.sim.morphology import M_MAP, hawkmoth_morphology
 from mjflap.sim.simulation import Simulation, held_model, load_simulation
 from mjflap.sim.trajectory import Trajectory, load_trajectory
@@ -31,8 +34,18 @@ def wingbeat_steps(sim: Simulation, n: float) -> int:
     return int(round(n * sim.steps_per_wingbeat))
 
 
+def _loads_now(sim: Simulation) -> tuple[mujoco.MjData, np.ndarray]:
+    """A copy of the data run through mj_forward (the plugins evaluated on the
+    current state and lag state) and its wing loads (2, 42)."""
+    m = sim.model
+    d = mujoco.MjData(m)
+    mujoco.mj_copyData(d, m, sim.data)
+    mujoco.mj_forward(m, d)
+    return d, d.sensordata[sim.wings.load_columns].reshape(2, 42)
+
+
 # --------------------------------------------------------------------------
-# fast kernel == slow numpy reference (mj_objectVelocity/Acceleration + aero.evaluate)
+# the wing plugin == slow numpy reference (mj_objectVelocity/Acceleration + aero.evaluate)
 # --------------------------------------------------------------------------
 
 
@@ -42,49 +55,43 @@ def wingbeat_steps(sim: Simulation, n: float) -> int:
     (False, (0.0, 0.0, 0.0), "bem"),
     (False, (-0.4, 0.5, 0.2), "ciqsm-bumblebee"),
 ])
-def test_fast_kernel_equals_reference(fixed, wind, aero_name):
+def test_plugin_loads_equal_reference(fixed, wind, aero_name):
     sim = load_simulation(aero=aero_name, wind=wind, fixed_body=fixed)
+    weights = StripWeights.from_planform(sim.coeffs.planform.resampled(plugin.WING_STRIPS))
     for n in (37, 150):  # two states mid-stroke and near reversal
         for _ in range(n):
             sim.step()
-        mujoco.mj_step1(sim.model, sim.data)  # current kinematics, last step's qacc
-        assert sim.injector.compute() == 0
-        ref = sim.injector.reference()
+        d, got = _loads_now(sim)
+        ref = reference_loads(sim.model, d, sim.coeffs, weights, sim.wind,
+                              still=fixed and not any(wind), qacc=sim.lagged_qacc)
         scale = np.abs(ref["out"]).max()
-        assert np.abs(sim.injector.out - ref["out"]).max() <= 1e-10 * scale
-        xfrc = sim.data.xfrc_applied[sim.injector.wing_ids]
-        assert np.abs(xfrc - ref["xfrc"]).max() <= 1e-10 * np.abs(ref["xfrc"]).max()
-        assert sim.injector.still == (fixed and not any(wind))
+        assert np.abs(got - ref["out"]).max() <= 1e-10 * scale
 
 
 # --------------------------------------------------------------------------
-# injection = mj_applyFT of force and pivot torque at the pivot
+# the plugins' generalised force = mj_applyFT of force and pivot torque at the pivot
 # --------------------------------------------------------------------------
 
 
-def test_injected_wrench_matches_mj_applyFT():
+def test_plugin_force_matches_mj_applyFT():
     sim = load_simulation(wind=(0.2, 0.1, -0.1))
     for _ in range(120):
         sim.step()
-    m, d = sim.model, sim.data
-    mujoco.mj_forward(m, d)
-    assert sim.injector.compute() == 0
-    out = sim.injector.out.copy()
-    # generalised force of xfrc_applied as MuJoCo itself accumulates it
-    with_x = mujoco.MjData(m)
-    without = mujoco.MjData(m)
-    for dd, xfrc in ((with_x, d.xfrc_applied), (without, np.zeros_like(d.xfrc_applied))):
-        dd.qpos[:], dd.qvel[:], dd.ctrl[:], dd.time = d.qpos, d.qvel, d.ctrl, d.time
-        dd.xfrc_applied[:] = xfrc
-        mujoco.mj_forward(m, dd)
-    q_mj = with_x.qfrc_smooth - without.qfrc_smooth
+    m = sim.model
+    on, out = _loads_now(sim)
+    off = mujoco.MjData(m)
+    mujoco.mj_copyData(off, m, sim.data)
+    sim.wings.switch(off, False)
+    mujoco.mj_forward(m, off)
+    q_mj = on.qfrc_passive - off.qfrc_passive  # what MuJoCo got from the wing plugins
     q_ft = np.zeros(m.nv)
     for i, side in enumerate(M.SIDES):
-        pivot = d.site_xpos[m.site(M.PIVOT_SITES[side]).id]
-        mujoco.mj_applyFT(m, d, out[i, 0:3], out[i, 3:6], pivot, m.body(M.WING_BODIES[side]).id,
-                          q_ft)
+        pivot = on.site_xpos[m.site(M.PIVOT_SITES[side]).id]
+        mujoco.mj_applyFT(m, on, out[i, 0:3], out[i, 3:6], pivot,
+                          m.body(M.WING_BODIES[side]).id, q_ft)
     assert np.abs(q_mj - q_ft).max() <= 1e-12 * np.abs(q_ft).max()
     assert np.abs(q_ft).max() > 1e-6  # loads are not trivially zero
+    np.testing.assert_array_equal(off.sensordata[sim.wings.load_columns], 0.0)
 
 
 # --------------------------------------------------------------------------
@@ -100,11 +107,13 @@ def test_symmetric_flapping_gives_no_lateral_force_roll_or_yaw():
     worst = 0.0
     scale = 0.0
     for _ in range(wingbeat_steps(sim, 1.5)):
-        sim.step()
+        sim.step()  # kinematics in data (site_xpos) are still those of t_k
+        loads = d.sensordata[sim.wings.load_columns].reshape(2, 42)
         q = np.zeros(m.nv)
-        for side in M.SIDES:
+        for i, side in enumerate(M.SIDES):
             b = m.body(M.WING_BODIES[side]).id
-            mujoco.mj_applyFT(m, d, d.xfrc_applied[b, :3], d.xfrc_applied[b, 3:], d.xipos[b], b, q)
+            pivot = d.site_xpos[m.site(M.PIVOT_SITES[side]).id]
+            mujoco.mj_applyFT(m, d, loads[i, :3], loads[i, 3:6], pivot, b, q)
         # free joint: world-frame force, body-frame torque about the thorax origin
         lateral = np.abs(q[va + np.array([1, 3, 5])]).max()  # y force, roll, yaw
         worst = max(worst, lateral)
@@ -126,17 +135,19 @@ def test_angular_acceleration_agrees_with_finite_differences():
     sim = load_simulation(wind=(0.3, 0.0, 0.0))
     m, d = sim.model, sim.data
     b = m.body("wing_left").id
+    dofs = sim.wings.dofs[1]  # the dofs moving the left wing
     for _ in range(100):
         sim.step()
     n = wingbeat_steps(sim, 0.5)
     omega = np.zeros((n, 3))
     used = np.zeros((n, 3))
     for k in range(n):
-        sim.step()  # kinematics in data (xmat, cvel) are still those of t_k
-        rot = d.xmat[b].reshape(3, 3)
+        lag = sim.lagged_qacc  # what the plugin uses in this step
+        qvel = d.qvel.copy()
+        sim.step()  # kinematics in data (cvel, cdof, cdof_dot) are still those of t_k
         omega[k] = d.cvel[b, :3]
-        # kernel input of the (mirrored) left wing: domega' = -D R^T domega_world
-        used[k] = rot @ (-M.MIRROR @ sim.injector.kernel_args.ws[W_VEC + 1, :3])
+        # the plugin's angular acceleration: current cdof, cdof_dot, qvel; lagged qacc
+        used[k] = d.cdof[dofs, :3].T @ lag[dofs] + d.cdof_dot[dofs, :3].T @ qvel[dofs]
     dt = m.opt.timestep
     central = (omega[2:] - omega[:-2]) / (2 * dt)
     backward = (omega[1:] - omega[:-1]) / dt
@@ -163,7 +174,7 @@ def held_run():
     cfrc_int and actuator_force are the explicit values, which implicitfast
     does not integrate with (its servo damping is implicit); under Euler they
     are exactly what moves the wings, so MuJoCo's own reaction and actuator
-    work can be balanced against the injected loads."""
+    work can be balanced against the reported loads."""
     model = held_model()
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     model.opt.timestep = 2.5e-5  # explicit servo damping: 2 zeta w dt = 0.31 (1e-4 diverges)
@@ -175,13 +186,26 @@ def held_run():
     reaction = np.zeros((n, 3))
     act_power = np.zeros(n)
     dof = m.jnt_dofadr[m.actuator_trnid[:, 0]]
+    rne = mujoco.MjData(m)
+    wings = [m.body(M.WING_BODIES[s]).id for s in M.SIDES]
+    pivots = [m.site(M.PIVOT_SITES[s]).id for s in M.SIDES]
     for k in range(n):
+        qpos, qvel = d.qpos.copy(), d.qvel.copy()
         sim.step()
         # work of the actuators over the step: force x (q_k+1 - q_k) / dt = force x v_k+1
         act_power[k] = np.sum(d.actuator_force * d.qvel[dof])
-        # the weld's force on the insect (MuJoCo's RNE, computed in mj_step2 because
-        # the model has an accelerometer)
-        reaction[k] = d.cfrc_int[thorax, 3:6]
+        # the weld's force on the insect: MuJoCo's RNE (mj_rnePostConstraint) at the
+        # state t_k with the accelerations the step integrated, the wings' reported
+        # loads as external wrenches (the plugin applies them as generalised forces)
+        mujoco.mj_copyData(rne, m, d)
+        rne.qpos[:], rne.qvel[:] = qpos, qvel
+        loads = d.sensordata[sim.wings.load_columns].reshape(2, 42)
+        for i, (b, p) in enumerate(zip(wings, pivots, strict=True)):
+            f = loads[i, 0:3]
+            rne.xfrc_applied[b] = np.r_[f, loads[i, 3:6] + np.cross(d.site_xpos[p] - d.xipos[b],
+                                                                     f)]
+        mujoco.mj_rnePostConstraint(m, rne)
+        reaction[k] = rne.cfrc_int[thorax, 3:6]
     traj = sim.trajectory()
     sel = traj.window(1 * sim.kinematics.period, 4 * sim.kinematics.period)
     assert abs(sel.sum() - 3 * sim.steps_per_wingbeat) <= 1
@@ -287,7 +311,7 @@ def test_free_body_acceleration_matches_mean_force_minus_weight():
 
 
 def test_model_missing_elements_are_listed():
-    spec = M.build_spec(hawkmoth_morphology())
+    spec = M.build_spec(hawkmoth_morphology(), plugins=False)  # plugins need the sites
     spec.delete(spec.site("pivot_left"))
     spec.delete(spec.actuator("pitch_right_ff"))
     spec.delete(spec.key("hover"))  # its ctrl no longer fits
@@ -297,20 +321,34 @@ def test_model_missing_elements_are_listed():
     msg = str(exc.value)
     assert "pivot_left" in msg and "pitch_right_ff" in msg
     assert "pivot_right" not in msg and "stroke_right" not in msg
+    with pytest.raises(InputError, match="mjflap.wing"):
+        Simulation(M.build_spec(hawkmoth_morphology(), plugins=False).compile(),
+                   preset("hawkmoth-hover"), bem())
 
 
-def test_rk4_is_refused():
-    model = M.load_model()
-    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    with pytest.raises(SimulationError, match="RK4"):
-        Simulation(model, preset("hawkmoth-hover"), bem())
+@pytest.mark.parametrize("integrator", ["mjINT_EULER", "mjINT_RK4", "mjINT_IMPLICIT"])
+def test_every_integrator_flies_the_same_on_both_paths(integrator):
+    """The plugins act inside mj_step, so RK4 (4 evaluations per step) and the
+    implicit integrators fly too, chunked == per step bit for bit."""
+    trajs = []
+    for chunked in (True, False):
+        model = M.load_model()
+        model.opt.integrator = getattr(mujoco.mjtIntegrator, integrator)
+        model.opt.timestep = 2.5e-5  # Euler: explicit servo damping needs it
+        sim = Simulation(model, preset("hawkmoth-hover"), bem())
+        sim.chunked = chunked
+        trajs.append(sim.run(0.3))
+    _assert_same_trajectory(*trajs)
+    assert np.all(np.isfinite(trajs[0].qpos)) and np.abs(trajs[0].force).max() > 1e-4
 
 
 def test_divergence_stops_with_partial_trajectory(tmp_path):
     cs = bem()
-    huge = cs.__class__(name="absurd", kind="ciqsm", force=cs.force * 1e12,
-                        torque=cs.torque * 1e12, density=cs.density, planform=cs.planform)
-    path = tmp_path / "absurd.json"
+    # 3x the coefficients: 3x the added mass, past the one-step lag's 2.6x margin
+    # (see mjflap.sim.injection): the flight diverges after some steps
+    huge = cs.__class__(name="tripled", kind="ciqsm", force=cs.force * 3,
+                        torque=cs.torque * 3, density=cs.density, planform=cs.planform)
+    path = tmp_path / "tripled.json"
     huge.save(path)
     sim = load_simulation(aero=str(path))
     with pytest.raises(SimulationError) as exc:
@@ -431,9 +469,11 @@ def test_chunked_path_is_bit_identical_to_per_step_path(fixed, wind):
 
 def test_chunked_divergence_matches_per_step_divergence(tmp_path):
     cs = bem()
-    huge = cs.__class__(name="absurd", kind="ciqsm", force=cs.force * 1e12,
-                        torque=cs.torque * 1e12, density=cs.density, planform=cs.planform)
-    path = tmp_path / "absurd.json"
+    # 3x the coefficients: 3x the added mass, past the one-step lag's 2.6x margin
+    # (see mjflap.sim.injection): the flight diverges after some steps
+    huge = cs.__class__(name="tripled", kind="ciqsm", force=cs.force * 3,
+                        torque=cs.torque * 3, density=cs.density, planform=cs.planform)
+    path = tmp_path / "tripled.json"
     huge.save(path)
     errs = []
     for chunked in (True, False):
@@ -528,10 +568,8 @@ def test_observers_added_after_construction_are_called_and_removed_ones_not():
 
 def _state(sim: Simulation) -> dict:
     d = sim.data
-    out = {f: np.array(getattr(d, f)) for f in ("qpos", "qvel", "act", "qacc", "ctrl",
-                                                  "xfrc_applied", "time")}
-    out["ws"] = sim.injector.kernel_args.ws.copy()
-    return out
+    return {f: np.array(getattr(d, f)) for f in ("qpos", "qvel", "act", "qacc", "ctrl",
+                                                 "xfrc_applied", "time", "plugin_state")}
 
 
 def _assert_same(a: dict, b: dict) -> None:
@@ -572,24 +610,6 @@ def _assert_continues(tb: Trajectory, ta: Trajectory, k: int) -> None:
         np.testing.assert_array_equal(getattr(tb, name), want, err_msg=name)
 
 
-def _lag_qacc(qvel: np.ndarray, lag: np.ndarray, dt: float) -> np.ndarray:
-    """A qacc with qvel - dt qacc == lag exactly (the floats nearest (qvel - lag) / dt)."""
-    qacc = (qvel - lag) / dt
-    for i in range(len(qacc)):
-        for _ in range(64):
-            r = qvel[i] - dt * qacc[i]
-            if r == lag[i]:
-                break
-            qacc[i] = np.nextafter(qacc[i], np.inf if r > lag[i] else -np.inf)
-    return qacc
-
-
-def _lag_solvable(qvel: np.ndarray, lag: np.ndarray, dt: float) -> bool:
-    """Whether some float qacc gives qvel - dt qacc == lag exactly (it need not:
-    fl(dt x) skips floats where x crosses a binade)."""
-    return bool(np.array_equal(qvel - dt * _lag_qacc(qvel, lag, dt), lag))
-
-
 @pytest.mark.parametrize("chunked", [True, False])
 def test_state_set_then_stepped_equals_the_state_reached_by_stepping(chunked):
     kw = dict(wind=(0.3, -0.1, 0.0))
@@ -598,24 +618,22 @@ def test_state_set_then_stepped_equals_the_state_reached_by_stepping(chunked):
     for _ in range(k):
         a.step()
     d = a.data
-    lag = a.recorded(k - 1, k)[0, a.layout["qvel"]]  # qvel at the start of step k - 1
-    qacc = _lag_qacc(d.qvel.copy(), lag, a.model.opt.timestep)
-    assert np.array_equal(d.qvel - a.model.opt.timestep * qacc, lag)
     b = load_simulation(**kw)
     b.chunked = chunked
     b.set_state(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=float(d.time),
-                qacc=qacc)
+                qacc=a.lagged_qacc)
+    np.testing.assert_array_equal(b.data.plugin_state, a.data.plugin_state)
     a.advance(150)
     b.advance(150)
     _assert_continues(b.trajectory(), a.trajectory(), k)
-    for f in ("qpos", "qvel", "ctrl", "xfrc_applied", "time"):
+    for f in ("qpos", "qvel", "ctrl", "xfrc_applied", "time", "plugin_state"):
         np.testing.assert_array_equal(getattr(b.data, f), getattr(a.data, f), err_msg=f)
 
 
 @pytest.mark.parametrize("with_qacc", [True, False])
-def test_set_state_equals_the_priming_callers_wrote_by_hand(with_qacc):
-    """The sequence periodic-orbit starts and log replays used to copy (reset, edit
-    the state, mj_forward, twice prime -> compute -> mj_forward, qacc, prime)."""
+def test_set_state_equals_the_priming_written_by_hand(with_qacc):
+    """set_state is: edit the state, mj_forward without the wing loads, twice
+    "lag := qacc, mj_forward", then the given (or last) qacc as the lag."""
     by_hand = load_simulation()
     m, d = by_hand.model, by_hand.data
     qpos, qvel = d.qpos.copy(), d.qvel.copy()
@@ -623,49 +641,36 @@ def test_set_state_equals_the_priming_callers_wrote_by_hand(with_qacc):
     qvel[0:6] = (0.1, -0.05, 0.2, 0.3, -0.2, 0.1)
     qpos[by_hand.actuation.qpos_adr] += 0.01
     qacc = np.linspace(-2.0, 3.0, m.nv)
-    d.qpos[:], d.qvel[:] = qpos, qvel
-    d.xfrc_applied[:] = 0.0
+    d.qpos[:], d.qvel[:], d.time = qpos, qvel, 0.0
+    plugin.switch_wings(m, d, False)
     mujoco.mj_forward(m, d)
+    plugin.switch_wings(m, d, True)
     for _ in range(2):
-        by_hand.injector.prime()
-        by_hand.injector.compute(0.0)
+        plugin.prime_wings(m, d)
         mujoco.mj_forward(m, d)
-    if with_qacc:
-        d.qacc[:] = qacc
-    by_hand.injector.prime()
+    plugin.prime_wings(m, d, qacc if with_qacc else None)
     sim = load_simulation()
     sim.set_state(qpos=qpos, qvel=qvel, time=0.0, qacc=qacc if with_qacc else None)
     _assert_same(_state(sim), _state(by_hand))
     _assert_same_trajectory(sim.run(0.4), by_hand.run(0.4))
-    # a replay: mj_setState of a logged integration state, then the logged lag
-    src = load_simulation()
+
+
+def test_full_state_with_plugin_state_continues_a_run_exactly():
+    """A replay: mj_setState of a logged integration state (the wing plugins'
+    wind and lag state included) and set_state(keep_lag=True) continue the run."""
+    src = load_simulation(wind=(0.1, 0.0, 0.05))
     src.run(0.25)
+    m = src.model
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.empty(mujoco.mj_stateSize(m, spec))
-    for _ in range(50):  # the first step from 0.25 wingbeats whose lag a qacc reproduces
-        mujoco.mj_getState(src.model, src.data, state, spec)
-        lag = src.recorded(src.step_count - 1, src.step_count)[0, src.layout["qvel"]]
-        if _lag_solvable(src.data.qvel, lag, m.opt.timestep):
-            break
-        src.advance(1)
-    assert _lag_solvable(src.data.qvel, lag, m.opt.timestep)
-    replays = []
-    for use_set_state in (False, True):
-        r = load_simulation()
-        mujoco.mj_setState(r.model, r.data, state, spec)
-        mujoco.mj_forward(r.model, r.data)
-        q = _lag_qacc(r.data.qvel.copy(), lag, m.opt.timestep)
-        assert np.array_equal(r.data.qvel - m.opt.timestep * q, lag)
-        if use_set_state:
-            r.set_state(qacc=q)
-        else:
-            r.data.qacc[:] = q
-            r.injector.prime()
-        replays.append(r.run(0.4))
-    _assert_same_trajectory(*replays)
+    mujoco.mj_getState(m, src.data, state, spec)
     k = src.step_count
-    src.run(0.4)  # ... and both continue the logged run exactly
-    _assert_continues(replays[1], src.trajectory(), k)
+    r = load_simulation()  # no wind: the logged state brings it
+    mujoco.mj_setState(r.model, r.data, state, spec)
+    r.set_state(keep_lag=True)
+    np.testing.assert_array_equal(r.wind, [0.1, 0.0, 0.05])
+    src.run(0.4)
+    _assert_continues(r.run(0.4), src.trajectory(), k)
 
 
 def test_windy_flight_log_replays_bit_identically(tmp_path):
@@ -692,28 +697,46 @@ def test_set_state_checks_its_arguments():
 
 
 @pytest.mark.parametrize("left", [None, "table2"])
-def test_kernel_controls_equal_actuation(left):
-    """The kernel's inlined actuation (evaluated once when both sides share the
-    series) gives bit for bit the controls of Actuation.evaluate."""
+def test_plugin_controls_equal_actuation(left):
+    """The kinematics plugin's controls (evaluated once when both sides share
+    the series) are bit for bit Actuation.evaluate's (its Python twin)."""
     kin_left = None if left is None else preset(left)
     model = M.load_model()
     sim = Simulation(model, preset("hawkmoth-hover"), bem(), kinematics_left=kin_left)
     assert sim.actuation.same_sides == (left is None)
     sim.run(0.37)
-    mujoco.mj_step1(sim.model, sim.data)
-    assert sim.injector.compute() == 0
-    out = sim.actuation.evaluate(sim.data.time)
-    np.testing.assert_array_equal(sim.injector.reference_targets, out)
-    ctrl = np.zeros(sim.model.nu)
-    sim.actuation.apply(sim.data)  # writes data.ctrl the Actuation way
-    ctrl[:] = sim.data.ctrl
-    assert sim.injector.compute() == 0
-    np.testing.assert_array_equal(sim.data.ctrl, ctrl)
+    rows = sim.recorded(0, sim.step_count)
+    lay = sim.layout
+    ids = sim.actuation.actuator_ids
+    for row in rows[::17]:
+        out = sim.actuation.evaluate(row[0])
+        np.testing.assert_array_equal(row[lay["ctrl"]][ids], out)
+        np.testing.assert_array_equal(row[lay["target"]], out[0])
+        np.testing.assert_array_equal(row[lay["target_rate"]], out[1])
 
 
-def test_step_kernels_compiled_without_reference_counting():
-    """The per-step kernels only read and write views of existing arrays; with
-    NRT on, every view and argument costs an atomic incref/decref pair (measured:
-    a third of the kernel's time), so they are compiled with _nrt=False."""
-    for fn in (step_kernel, run_steps):
-        assert fn.targetoptions.get("_nrt") is False
+def test_kinematics_and_wind_change_at_the_next_step():
+    """set_kinematics and the wind setter act from the next step on; the run
+    goes on from the same state (the hover helper's gusts and commands)."""
+    a = load_simulation()
+    a.run(0.5)
+    k = a.step_count
+    a.set_kinematics(preset("table2"))
+    a.wind = (0.3, 0.0, 0.1)
+    a.run(0.3)
+    rows = a.recorded(k, a.step_count)
+    ids = a.actuation.actuator_ids
+    np.testing.assert_array_equal(rows[0, a.layout["ctrl"]][ids],
+                                  a.actuation.evaluate(rows[0, 0]))
+    b = load_simulation()
+    b.run(0.5)
+    state = np.empty(mujoco.mj_stateSize(b.model, mujoco.mjtState.mjSTATE_INTEGRATION))
+    b.set_kinematics(preset("table2"))
+    b.wind = (0.3, 0.0, 0.1)
+    mujoco.mj_getState(b.model, b.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    c = Simulation(b.model, preset("table2"), b.coeffs, wind=(0.3, 0.0, 0.1))
+    mujoco.mj_setState(c.model, c.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    c.set_state(keep_lag=True)
+    _assert_continues(c.run(0.3), a.trajectory(), k)
+    with pytest.raises(InputError, match="wind"):
+        a.wind = (0.0, np.nan, 0.0)

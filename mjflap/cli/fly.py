@@ -94,8 +94,7 @@ def cmd_fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
     if trimmed:  # release from the periodic hover orbit (mjflap.flight.orbit)
         orbit, sim, delta, cache = _trimmed_simulation(args, progress, hooks.trim_model)
     else:
-        sim = progress.phase("building the simulation (the first run compiles kernels, "
-                             "~30 s)", lambda: load_simulation(
+        sim = progress.phase("building the simulation", lambda: load_simulation(
                                  args.model, args.kinematics or "hawkmoth-hover", args.aero,
                                  wind=tuple(args.wind), fixed_body=args.fixed_body))
     # the rows stream through a bounded window unless --save keeps them all
@@ -176,7 +175,8 @@ def _trimmed_simulation(args: argparse.Namespace, progress: Progress, trim_model
     from mjflap.flight.body_state import free_root, parse_perturbation, perturbation_vector
     from mjflap.flight.cache import cached_periodic_trim
     from mjflap.flight.trim import trim
-    from mjflap.sim.model import DEFAULT_MODEL_PATH, load_model
+    from mjflap.sim.configure import coefficient_model
+    from mjflap.sim.model import DEFAULT_MODEL_PATH
 
     if args.fixed_body:
         raise InputError("--from-trim flies the free body; drop --fixed-body")
@@ -187,7 +187,7 @@ def _trimmed_simulation(args: argparse.Namespace, progress: Progress, trim_model
                          "orbit solves its own: add --untrimmed or drop --kinematics")
     delta = parse_perturbation(args.perturb or "")
     model, geometry, cs = trim_model(args)  # the averaged trim of the model's morphology
-    model = load_model() if model is None else model
+    model = coefficient_model(args.model, cs)  # its wing plugins carrying --aero
     free_root(model, "--from-trim")  # a model without the free joint: say so first
     averaged = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
                               lambda: trim(cs, geometry=geometry))

@@ -17,7 +17,7 @@ One-wingbeat map P. A run starts at t = 0 (phase 0) with the body state set
 on the hover keyframe, the wings at their prescribed kinematic state PLUS the
 orbit's own servo tracking error at phase 0 (joint angle and rate offsets),
 and the one-step-lagged acceleration the aerodynamics uses for added mass set
-to the orbit's (:meth:`mjflap.sim.simulation.AeroInjector.prime`). Those wing quantities
+to the orbit's (:meth:`mjflap.sim.simulation.Simulation.set_state`). Those wing quantities
 are found by fixed-point iteration around the shooting solve (values at t = T
 of the previous solve); the 1 kHz, critically damped servos forget their
 initial error within ~1 ms (e^-240 over a wingbeat), so one or two passes
@@ -64,7 +64,8 @@ from mjflap.flight.body_state import (
     wing_length,
 )
 from mjflap.flight.trim import TrimResult, trim
-from mjflap.sim.model import HOVER_KEY, load_model
+from mjflap.sim.configure import coefficient_model
+from mjflap.sim.model import HOVER_KEY
 from mjflap.sim.morphology import Morphology
 from mjflap.sim.simulation import Simulation
 
@@ -193,23 +194,17 @@ class _Shooter:
         pos = np.empty((beats + 1, 3))
         yaw = np.empty(beats + 1)
         states[0], pos[0], yaw[0] = state_of(d.qpos, d.qvel, self.qadr, self.vadr)
-        step = sim.step
-        qv = d.qvel.copy()
         for k in range(beats):
-            for _ in range(n - 1):
-                step()
-            qv[:] = d.qvel
-            step()
+            sim.advance(n)  # whole chunks in MuJoCo's loop (the plugins inside)
             states[k + 1], pos[k + 1], yaw[k + 1] = state_of(d.qpos, d.qvel, self.qadr,
                                                              self.vadr)
-        sim.check()
         self.beats_run += beats
         act = sim.actuation
         q_ref, qd_ref = act.targets(0.0)  # phase 0 = phase 1
         end = OrbitStart(body=states[-1], position=pos[-1],
                          wing_qpos_offset=d.qpos[act.qpos_adr] - q_ref,
                          wing_qvel_offset=d.qvel[act.dof_adr] - qd_ref,
-                         qacc=(d.qvel - qv) / sim.model.opt.timestep)
+                         qacc=sim.lagged_qacc)
         return _Beats(states=states, positions=pos, yaw=yaw, end=end)
 
 
@@ -563,7 +558,7 @@ def _checked_inputs(coeffs: CoefficientSet, model: mujoco.MjModel | None,
                     ) -> tuple[mujoco.MjModel, TrimResult]:
     """The model (default the packaged one) and the averaged trim (default
     computed), validated for :func:`periodic_trim`."""
-    model = load_model() if model is None else model
+    model = coefficient_model(None, coeffs) if model is None else model
     if not isinstance(model, mujoco.MjModel):
         raise InputError(f"periodic_trim: model must be a mujoco.MjModel, got {type(model)}")
     free_root(model, "periodic_trim")

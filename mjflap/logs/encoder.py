@@ -14,8 +14,7 @@ preallocated buffer:
    JSON (official schemas; a frame that would hold a non-finite number
    stops the Foxglove stream instead), filled into fixed-width templates
    (:func:`compile_template`; the texts are in :mod:`mjflap.logs.foxglove`),
-   with the body poses from ``mj_kinematics`` called from the compiled code through
-   :func:`mjflap.sim.libmujoco.call_void_pp` (the low-level libmujoco bridge);
+   with the body poses the caller computed with ``mj_kinematics`` (``pre``);
    once per chunk the ``/scene/model`` entities;
 3. the message index records of the chunk.
 
@@ -35,11 +34,10 @@ from numba import types
 from numba.extending import intrinsic
 
 from mjflap.jit import njit
-from mjflap.sim.libmujoco import call_void_pp, mujoco_function_address
 
 __all__ = ["CHUNK_HEADER_SIZE", "FLOAT_SLOT", "FLOAT_WIDTH", "INT_SLOT", "INT_WIDTH",
            "chunk_buffer_size", "compile_template", "encode_chunk", "message_index_layout",
-           "mj_kinematics_address", "pack_templates"]
+           "pack_templates"]
 
 #: Message record header: opcode u8, length u64, channel u16, sequence u32,
 #: log_time u64, publish_time u64 (MCAP spec, "Message").
@@ -55,19 +53,6 @@ _INDEX_HEADER = 1 + 8 + 2 + 4
 FLOAT_WIDTH, INT_WIDTH = 16, 10
 #: Placeholders in a JSON template text for a float and an integer number
 FLOAT_SLOT, INT_SLOT = "\x01", "\x02"
-
-
-def mj_kinematics_address() -> int:
-    """Address of ``mj_kinematics`` in the libmujoco the bindings loaded.
-
-    Returns
-    -------
-    int
-        The C function's address; 0 if it cannot be found (the scene poses
-        are then computed through the Python bindings).
-    """
-    address = mujoco_function_address("mj_kinematics")
-    return 0 if isinstance(address, str) else address
 
 
 @njit(inline="always")
@@ -198,11 +183,10 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
     tmpl, slots, meta : ndarray
         The three JSON templates (:func:`pack_templates`).
     kin : ndarray of int64, shape (11,)
-        ``mj_kinematics`` address (0: poses precomputed in ``pre``), model and
-        data addresses, time column, qpos column, loads column, loads width,
-        thorax, right and left wing body ids, nq.
+        Three unused entries (0), time column, qpos column, loads column,
+        loads width, thorax, right and left wing body ids, nq.
     kq, kxpos, kxquat, kxipos : ndarray
-        qpos, xpos, xquat, xipos of the scratch MjData (world frame, [m]).
+        Unused (kept for the call signature).
     pre : ndarray, shape (ns, 27)
         Precomputed poses: thorax, right, left wing position + quaternion
         (w x y z) (21), wing centres of mass (6), world frame [m].
@@ -228,8 +212,7 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
     """
     n = rows.shape[0]
     nc = nf.shape[0]
-    tcol, qcol, lcol, lw = kin[3], kin[4], kin[5], kin[6]
-    tb, wr, wl, nq = kin[7], kin[8], kin[9], kin[10]
+    tcol, lcol, lw = kin[3], kin[5], kin[6]
     nmax = 0
     for c in range(nc):
         nmax = max(nmax, nf[c])
@@ -295,28 +278,14 @@ def encode_chunk(rows, k0, gsrc, gconst, nf, cids, seq, start, scene_every, tmpl
             px = np.empty((3, 3))
             qx = np.empty((3, 4))
             com = np.empty((2, 3))
-            if kin[0] != 0:
-                for j in range(nq):
-                    kq[j] = rows[i, qcol + j]
-                call_void_pp(kin[0], kin[1], kin[2])
-                for b in range(3):
-                    bid = tb if b == 0 else (wr if b == 1 else wl)
-                    for a in range(3):
-                        px[b, a] = kxpos[bid, a]
-                    for a in range(4):
-                        qx[b, a] = kxquat[bid, a]
+            for b in range(3):  # computed by the caller (MuJoCo's mj_kinematics)
                 for a in range(3):
-                    com[0, a] = kxipos[wr, a]
-                    com[1, a] = kxipos[wl, a]
-            else:
-                for b in range(3):
-                    for a in range(3):
-                        px[b, a] = pre[ks, 7 * b + a]
-                    for a in range(4):
-                        qx[b, a] = pre[ks, 7 * b + 3 + a]
-                for a in range(3):
-                    com[0, a] = pre[ks, 21 + a]
-                    com[1, a] = pre[ks, 24 + a]
+                    px[b, a] = pre[ks, 7 * b + a]
+                for a in range(4):
+                    qx[b, a] = pre[ks, 7 * b + 3 + a]
+            for a in range(3):
+                com[0, a] = pre[ks, 21 + a]
+                com[1, a] = pre[ks, 24 + a]
             ks += 1
             sec = t // np.uint64(1000000000)
             nsec = t % np.uint64(1000000000)

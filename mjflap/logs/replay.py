@@ -360,34 +360,16 @@ def rebuild_simulation(rec: FlightRecord):
              and float(d.time) == init["time"])
     if not exact:  # not the keyframe (e.g. a periodic-trim orbit, or opened mid-run)
         spec = int(init.get("integration_spec", mujoco.mjtState.mjSTATE_INTEGRATION))
-        mujoco.mj_setState(model, d, np.array(init["integration"]), spec)
-        mujoco.mj_forward(model, d)  # qacc under the logged loads (if no lag was logged)
-        qacc = d.qacc.copy()
-        if "qvel_lag" in init:
-            qacc = _qacc_for_lag(d.qvel, np.array(init["qvel_lag"]),
-                                 np.array(init.get("qacc", qacc)), model.opt.timestep)
-        sim.set_state(qacc=qacc)  # primes the lagged acceleration of the first step's loads
+        state = np.array(init["integration"])
+        if state.size != mujoco.mj_stateSize(model, spec):
+            raise InputError(f"replay --verify: the logged initial state has {state.size} "
+                             f"numbers, the logged model's state {mujoco.mj_stateSize(model, spec)}"
+                             " (a log of another mjflap version?)")
+        # the full integration state: qpos, qvel, act, controls and the wing
+        # plugins' state (wind, lagged accelerations of the added-mass terms)
+        mujoco.mj_setState(model, d, state, spec)
+        sim.set_state(keep_lag=True)
     return sim, exact
-
-
-def _qacc_for_lag(qvel: np.ndarray, lag: np.ndarray, qacc: np.ndarray, dt: float) -> np.ndarray:
-    """A qacc for which ``AeroInjector.prime`` (qvel - dt * qacc) gives ``lag``
-    bit for bit: the logged qacc when it does, else per component the float
-    nearest (qvel - lag) / dt that does (searched over a few ulps)."""
-    qacc = np.array(qacc, float)
-    if np.array_equal(qvel - dt * qacc, lag):
-        return qacc
-    for i in range(len(qacc)):
-        if qvel[i] - dt * qacc[i] == lag[i]:
-            continue
-        x = (qvel[i] - lag[i]) / dt
-        for _ in range(64):
-            r = qvel[i] - dt * x
-            if r == lag[i]:
-                break
-            x = np.nextafter(x, np.inf if r > lag[i] else -np.inf)
-        qacc[i] = x
-    return qacc
 
 
 def verify(rec: FlightRecord) -> dict:
@@ -435,7 +417,7 @@ def verify(rec: FlightRecord) -> dict:
         else np.zeros(0, np.int64)
     ordered = bool(rows == 0 or (k[0] >= 0 and np.all(np.diff(k) > 0)))
     steps = int(k[-1]) * dec + 1 if rows and ordered else 0
-    sim.advance(steps)  # from data.time (the logged initial time), compiled when it can
+    sim.advance(steps)  # from data.time (the logged initial time), in MuJoCo's loop
     traj = sim.trajectory()
     k = k if ordered else np.zeros(0, np.int64)
     k = k[k < len(traj.time[::dec])]

@@ -88,7 +88,6 @@ from mjflap.logs.encoder import (
     chunk_buffer_size,
     encode_chunk,
     message_index_layout,
-    mj_kinematics_address,
     pack_templates,
 )
 from mjflap.logs.foxglove import (
@@ -378,9 +377,8 @@ class FlightLog:
             frame_transforms_template(), force_arrows_template(self.force_scale),
             scene_model_template(self.model)))
         m, d = self.model, self._scratch
-        kaddr = mj_kinematics_address()
-        self._kin_base = [kaddr, m._address, d._address, 0, 0, 0, len(AERO_FIELDS),
-                          self._thorax, *self._wing_body, m.nq]
+        self._kin_base = [0, 0, 0, 0, 0, 0, len(AERO_FIELDS), self._thorax, *self._wing_body,
+                          m.nq]
         self._kin_arrays = (d.qpos, d.xpos, d.xquat, d.xipos)
         self._out = np.zeros(0, np.uint8)
         if self.background:
@@ -499,7 +497,7 @@ class FlightLog:
         """Per-step observer hook of :class:`mjflap.sim.Simulation`.
 
         Logs the state at the start of the step (``record``), the controls and
-        the loads ``sim.injector.out`` of every ``decimation``-th call.
+        the loads (``record.loads``) of every ``decimation``-th call.
 
         Parameters
         ----------
@@ -513,18 +511,17 @@ class FlightLog:
         if k % self.decimation:
             return
         d = record.data
-        inj = getattr(sim, "injector", None)
+        loads = getattr(record, "loads", None)
         lay = self._layout
         r = self._row()
         r[:] = 0.0
         r[lay["time"]] = record.time
         r[lay["qpos"]] = record.qpos
         r[lay["qvel"]] = record.qvel
-        if inj is not None:
-            r[lay["loads"]] = np.asarray(inj.out).ravel()
-            ref = np.asarray(inj.reference_targets)
-            r[lay["target"]] = ref[0]
-            r[lay["target_rate"]] = ref[1]
+        if loads is not None:
+            r[lay["loads"]] = np.asarray(loads).ravel()
+            r[lay["target"]] = record.joint_target
+            r[lay["target_rate"]] = record.joint_target_rate
         elif self.model.nu:
             r[lay["target"]] = d.ctrl[self._act[0]]
         r[lay["ctrl"]] = d.ctrl
@@ -715,10 +712,9 @@ class FlightLog:
         self._queue.put((rows, gather, layout, k0))
 
     def _scene_poses(self, rows: np.ndarray, layout: dict[str, slice], k0: int) -> np.ndarray:
-        """(ns, 27) thorax / wing poses and wing coms of the scene rows, through
-        MuJoCo's Python bindings (only when mj_kinematics is not reachable
-        from compiled code)."""
-        if not self.scene_every or self._kin_base[0]:
+        """(ns, 27) thorax / wing poses and wing coms of the scene rows
+        (``mj_kinematics`` through MuJoCo's Python bindings)."""
+        if not self.scene_every:
             return np.zeros((0, 27))
         m, d = self.model, self._scratch
         sel = np.flatnonzero(np.arange(k0, k0 + len(rows)) % self.scene_every == 0)

@@ -11,22 +11,25 @@ Modules in data-path order (Nakata, Liu & Bomphrey 2015 for the equations):
   the eq 2.1 wing frame, joint angles = phi, theta, alpha); the committed
   ``hawkmoth.xml`` is its output; :func:`geometry_from_model` reads a model
   back into a :class:`BodyGeometry`;
+* :mod:`mjflap.sim.plugin` -- mjflap's MuJoCo engine plugins (``mjflap.wing``:
+  eq 2.3-2.14 loads of a wing in ``mj_passive``, reported as sensors;
+  ``mjflap.kinematics``: the servo controls) from Python: loading, MJCF
+  config, run-time state;
 * :mod:`mjflap.sim.actuation` -- servos that make the hinges track prescribed
   eq 2.1 kinematics (position + velocity servo + inverse-dynamics
-  feedforward), the Fourier series evaluated by one compiled function;
-* :mod:`mjflap.sim.kernel` -- the compiled per-step kernel (actuation,
-  eq 2.6-2.14 loads of both wings, injection, recording) and its data layout;
-* :mod:`mjflap.sim.injection` -- :class:`AeroInjector`: the kernel fed from
-  the MuJoCo state (rotation, velocities, lagged accelerations of the
-  added-mass terms, mirror-image left wing), the wrench written into
-  ``data.xfrc_applied``; :func:`reference_loads`, its numpy reference;
-* :mod:`mjflap.sim.simulation` -- :class:`Simulation`: ``mj_step1`` -> kernel
-  -> ``mj_step2`` per step, or whole chunks of steps in compiled code; state
-  (:meth:`Simulation.set_state`), observers, divergence checks;
-  :func:`load_simulation`, the front door;
+  feedforward), packed into the Fourier series the kinematics plugin evaluates;
+* :mod:`mjflap.sim.configure` -- a model file compiled with the wing plugins
+  carrying a coefficient set (and a held body);
+* :mod:`mjflap.sim.injection` -- :func:`reference_loads`, the numpy
+  reference the wing plugin is held to;
+* :mod:`mjflap.sim.stepping` -- whole chunks of ``mj_step`` in MuJoCo's own
+  loop (``mujoco.batch``), recorded per step; the wing plugins' state;
+* :mod:`mjflap.sim.simulation` -- :class:`Simulation`: state
+  (:meth:`Simulation.set_state`, wind, kinematics), observers, divergence
+  and MuJoCo errors as :class:`SimulationError`; :func:`load_simulation`, the
+  front door;
 * :mod:`mjflap.sim.trajectory` -- what a run records (:class:`Trajectory`,
-  :class:`StepRecord`);
-* :mod:`mjflap.sim.libmujoco` -- the loaded libmujoco reached from compiled code.
+  :class:`StepRecord`, the wing-load layout ``O_*``).
 
 The aerodynamics itself is :mod:`mjflap.core` (MuJoCo-free); this layer only
 feeds it MuJoCo's state and applies its loads.
@@ -51,9 +54,11 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "load_model": "mjflap.sim.model",
     # actuation
     "Actuation": "mjflap.sim.actuation",
-    # injection
-    "AeroInjector": "mjflap.sim.injection",
-    "STRIPS": "mjflap.sim.injection",
+    # plugins and configured models
+    "plugin_library": "mjflap.sim.plugin",
+    "set_kinematics": "mjflap.sim.plugin",
+    "coefficient_model": "mjflap.sim.configure",
+    "WING_STRIPS": "mjflap.sim.plugin",
     "reference_loads": "mjflap.sim.injection",
     # simulation
     "Simulation": "mjflap.sim.simulation",

@@ -19,11 +19,13 @@ harmonics it needs (:data:`FEEDFORWARD_TOLERANCE`). With the body free the
 residual (body-motion coupling, aerodynamic loads) is left to the servos.
 
 Fourier-series kinematics (:class:`mjflap.core.kinematics.FourierSeries`, e.g. the
-``table2`` and ``hawkmoth-hover`` presets) are evaluated by a compiled kernel
-(numba) with one sin/cos per side and angle-addition (complex rotation)
-recurrences for the harmonics, once when both sides follow the same series
-(:attr:`Actuation.same_sides`, the default mirror image); other series
-(periodic splines) take a slower numpy path.
+``table2`` and ``hawkmoth-hover`` presets) are packed into one series
+(:attr:`Actuation.series`) that the ``mjflap.kinematics`` engine plugin
+evaluates inside MuJoCo at every step (one sin/cos per side and
+angle-addition recurrences for the harmonics, once when both sides follow the
+same series, :attr:`Actuation.same_sides`); :func:`fourier_controls` is the
+same evaluation in Python (resets, tests). Other series (periodic splines)
+take a numpy path and cannot drive the plugin.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ import numpy as np
 
 from mjflap.core.kinematics import FourierSeries, WingKinematics
 from mjflap.errors import InputError
-from mjflap.jit import njit
+from mjflap.sim import plugin
 from mjflap.sim.model import (
     FEEDFORWARD_ACTUATORS,
     HOVER_KEY,
@@ -88,15 +90,15 @@ def series_size(harmonics: int) -> int:
     return SERIES_COEF + 2 * harmonics * 12
 
 
-@njit(inline="always")
-def fourier_controls(t, series, nh, same, out):  # pragma: no cover - compiled
-    """Reference angles, rates and feedforward torques at time t (compiled; inlined).
+def fourier_controls(t: float, series: np.ndarray, nh: int, same: bool,
+                     out: np.ndarray) -> None:
+    """Reference angles, rates and feedforward torques at time t.
 
-    The one source of the Fourier actuation: :class:`Actuation` and MuJoCo's
-    per-step kernel (:mod:`mjflap.sim.kernel`, on the series packed into its
-    parameters) call it. Per side s the harmonics k = 1..H come from one
-    sin/cos of the phase by the angle-addition (complex rotation) recurrence;
-    the sums run in registers (stored once at the end)::
+    The Fourier actuation of the packed series, in the operation order of the
+    ``mjflap.kinematics`` engine plugin (``mjflap/plugin/kinematics.c``),
+    which evaluates it inside MuJoCo at every step. Per side s the harmonics
+    k = 1..H come from one sin/cos of the phase by the angle-addition (complex
+    rotation) recurrence::
 
         q(t)    = a0 + sum_k a_k cos(2 pi k f t) + b_k sin(2 pi k f t)
         dq/dt   = sum_k 2 pi k f (b_k cos - a_k sin)
@@ -118,48 +120,36 @@ def fourier_controls(t, series, nh, same, out):  # pragma: no cover - compiled
         Receives rows angle [rad], rate [rad/s], feedforward torque [N m];
         columns right (phi, theta, alpha), left (phi, theta, alpha).
     """
+    sr = series.tolist()
     for s in range(1 if same else 2):
-        f = series[SERIES_FREQ + s]
+        f = sr[SERIES_FREQ + s]
         phase = f * t
         phase -= math.floor(phase)
         th = _TWO_PI * phase
-        c1 = math.cos(th)
-        s1 = math.sin(th)
+        c1, s1 = math.cos(th), math.sin(th)
         w = _TWO_PI * f
         c = SERIES_C0 + 6 * s
-        q0, q1, q2 = series[c], series[c + 2], series[c + 4]
-        r0 = r1 = r2 = 0.0
-        u0, u1, u2 = series[c + 1], series[c + 3], series[c + 5]
-        ck = 1.0
-        sk = 0.0
+        q = [sr[c], sr[c + 2], sr[c + 4]]
+        r = [0.0, 0.0, 0.0]
+        u = [sr[c + 1], sr[c + 3], sr[c + 5]]
+        ck, sk = 1.0, 0.0
         for k in range(nh):
             ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
             wk = w * (k + 1)
             b = SERIES_COEF + 12 * (s * nh + k)
-            aq, bq = series[b], series[b + 1]
-            q0 += aq * ck + bq * sk
-            r0 += wk * (bq * ck - aq * sk)
-            u0 += series[b + 2] * ck + series[b + 3] * sk
-            aq, bq = series[b + 4], series[b + 5]
-            q1 += aq * ck + bq * sk
-            r1 += wk * (bq * ck - aq * sk)
-            u1 += series[b + 6] * ck + series[b + 7] * sk
-            aq, bq = series[b + 8], series[b + 9]
-            q2 += aq * ck + bq * sk
-            r2 += wk * (bq * ck - aq * sk)
-            u2 += series[b + 10] * ck + series[b + 11] * sk
-        j = 3 * s
-        out[0, j], out[0, j + 1], out[0, j + 2] = q0, q1, q2
-        out[1, j], out[1, j + 1], out[1, j + 2] = r0, r1, r2
-        out[2, j], out[2, j + 1], out[2, j + 2] = u0, u1, u2
-    if same:
-        for r in range(3):
             for j in range(3):
-                out[r, 3 + j] = out[r, j]
+                aq, bq = sr[b + 4 * j], sr[b + 4 * j + 1]
+                q[j] += aq * ck + bq * sk
+                r[j] += wk * (bq * ck - aq * sk)
+                u[j] += sr[b + 4 * j + 2] * ck + sr[b + 4 * j + 3] * sk
+        out[0, 3 * s:3 * s + 3] = q
+        out[1, 3 * s:3 * s + 3] = r
+        out[2, 3 * s:3 * s + 3] = u
+    if same:
+        out[:, 3:6] = out[:, 0:3]
 
 
-@njit(inline="always")
-def scatter_controls(ctrl, ids, out):  # pragma: no cover - compiled
+def scatter_controls(ctrl: np.ndarray, ids: np.ndarray, out: np.ndarray) -> None:
     """Write the (3, 6) references of :func:`fourier_controls` into the controls.
 
     Parameters
@@ -172,19 +162,15 @@ def scatter_controls(ctrl, ids, out):  # pragma: no cover - compiled
     out : ndarray, shape (3, 6)
         The references (rows angle, rate, torque).
     """
-    for r in range(3):
-        for i in range(6):
-            ctrl[ids[6 * r + i]] = out[r, i]
+    ctrl[ids] = out.reshape(-1)
 
 
-@njit()
-def _apply(ctrl, t, series, nh, out, ids, same):  # pragma: no cover - compiled
+def _apply(ctrl, t, series, nh, out, ids, same) -> None:
     fourier_controls(t, series, nh, same, out)
     scatter_controls(ctrl, ids, out)
 
 
-@njit()
-def _evaluate(t, series, nh, out, same):  # pragma: no cover - compiled
+def _evaluate(t, series, nh, out, same) -> None:
     fourier_controls(t, series, nh, same, out)
 
 
@@ -353,6 +339,8 @@ class Actuation:
         key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY)
         if key >= 0:
             mujoco.mj_resetDataKeyframe(model, data, key)
+        if plugin.wing_instances(model):
+            plugin.switch_wings(model, data, False)  # the inertial torque, no aerodynamics
         n = FEEDFORWARD_SAMPLES
         time = np.arange(n) / (n * frequency)
         q, qd, qdd = self._reference(side, time)

@@ -1,45 +1,44 @@
-"""MuJoCo simulation: quasi-steady wing loads injected at every step.
+"""MuJoCo simulation of an mjflap insect: MuJoCo's own loop, the wings' physics in plugins.
 
-Each step of :class:`Simulation` is ``mj_step1`` (kinematics and velocities of
-the current state) -> actuation + aerodynamics (one compiled kernel,
-:func:`mjflap.sim.kernel.step_kernel`) -> ``mj_step2`` (actuation, dynamics,
-integration), so the loads of step k are computed from the state at t_k, as
-MuJoCo documents for forces that depend on the current state. What the
-kernel computes, from which MuJoCo quantities, and how the lagged
-accelerations of the added-mass terms are formed, is in
-:mod:`mjflap.sim.injection` (eq 2.1-2.14 of Nakata, Liu & Bomphrey 2015).
+The quasi-steady wing loads (eq 2.3-2.14 of Nakata, Liu & Bomphrey 2015) and
+the prescribed-kinematics servo controls are MuJoCo engine plugins
+(``mjflap.wing``, ``mjflap.kinematics``, :mod:`mjflap.plugin`), so a step of
+the insect is a plain ``mj_step``: the plugins compute the loads from the
+state at t_k in ``mj_passive`` (world-frame wrench of each wing applied
+through ``mj_applyFT``) and report them as sensors; MuJoCo integrates.
+:class:`Simulation` adds what a flight needs around that: the plugins
+configured from a :class:`~mjflap.core.kinematics.WingKinematics` and a
+:class:`~mjflap.core.coefficients.CoefficientSet`, a record of every step
+(:mod:`mjflap.sim.trajectory`), state setting with the lagged accelerations
+of the added-mass terms, observers, and divergence checks.
+
+Stepping: :meth:`Simulation.run` / :meth:`Simulation.advance` step by whole
+chunks in MuJoCo's compiled loop (:class:`mjflap.sim.stepping.ChunkStepper`,
+``mujoco.batch``), chunks ending where observers or progress want them;
+:meth:`Simulation.step` is one ``mujoco.mj_step`` from Python. Both give the
+same trajectory bit for bit (tested). Integrators: Euler, implicitfast,
+implicit and RK4 (the plugins are evaluated at each RK4 stage; the lagged
+accelerations are those of the previous whole step).
 
 The simulation owns its state: :meth:`Simulation.set_state` sets qpos, qvel,
-act, time and optionally the previous step's joint accelerations, and primes
-the lagged accelerations so that the loads are consistent with them;
-:meth:`Simulation.reset` is the hover keyframe through it. Observers are
+act, time and optionally the previous step's joint accelerations, priming the
+lag state of the ``mjflap.wing`` plugins so that the loads are consistent
+with them; :meth:`Simulation.reset` is the hover keyframe through it. The
+wind (:attr:`Simulation.wind`) and the kinematics
+(:meth:`Simulation.set_kinematics`) can change between steps. Observers are
 added and removed with :meth:`Simulation.add_observer` /
 :meth:`Simulation.remove_observer` and take effect at the next step.
 
-RK4 is refused: ``mj_step2`` integrates it as Euler with one force evaluation,
-which would silently change the integrator. Divergence (MuJoCo warnings such
-as mjWARN_BADQACC, non-finite state or loads) raises :class:`SimulationError`
-carrying the trajectory up to the last good step.
-
-Speed: the actuation is evaluated once when both sides follow the same series
-(the default mirror image), with the feedforward truncated to the harmonics it
-needs (:data:`mjflap.sim.actuation.FEEDFORWARD_TOLERANCE`). Per step
-(hawkmoth, free body, 12 strips; ``scripts/bench_step.py --components``):
-actuation ~0.2 us, strips ~0.55 us (one atan2 per strip and wing, ~11 ns each,
-shared by the force and torque sums), the rest ~0.3 us.
-
-:meth:`Simulation.run` (and ``mjflap fly``) takes the compiled chunked path
-:meth:`Simulation.advance` when it can (:meth:`Simulation.fast_path` says why
-not): the stepping loop itself runs in numba
-(:func:`mjflap.sim.kernel.run_steps`), calling ``mj_step1``/``mj_step2`` of the
-libmujoco the bindings loaded (:mod:`mjflap.sim.libmujoco`) on
-``model._address``/``data._address``, chunks of steps between
-observer/progress points, bit-identical to :meth:`Simulation.step` (the same
-kernel and operations; tested). Observers need ``on_chunk(sim, start, stop)``
-for it (per-step ``on_step`` observers keep the Python path). Caveats: a
-MuJoCo *error* (mju_error, not a warning) inside the compiled loop cannot be
-turned into a Python exception; installed ``mjcb_*`` callbacks and
-non-Fourier kinematics select the per-step path.
+Failures raise :class:`SimulationError` naming the step, carrying the
+trajectory up to the last good step (``err.partial``): a MuJoCo error
+(``mju_error``, e.g. a stack overflow, which MuJoCo's bindings raise as
+``mujoco.FatalError``), a MuJoCo warning (e.g. mjWARN_BADQACC, after which
+MuJoCo resets the data) or a non-finite state or load. A chunk that fails is
+stepped again one ``mj_step`` at a time from its start (deterministic) to find
+the step; observers get the rows before it, so a flight log being written
+keeps them and, leaving its ``with`` block by the exception, writes its
+footer. :attr:`Simulation.data` then holds what MuJoCo left after the failing
+step.
 """
 
 from __future__ import annotations
@@ -55,28 +54,21 @@ import numpy as np
 from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import WingKinematics
 from mjflap.errors import InputError, SimulationError
+from mjflap.sim import plugin
 from mjflap.sim.actuation import Actuation
-from mjflap.sim.injection import AeroInjector
-from mjflap.sim.kernel import (
+from mjflap.sim.configure import check_coefficients, coefficient_model, held_model
+from mjflap.sim.model import HOVER_KEY, ROOT_JOINT, THORAX, air_properties, check_model
+from mjflap.sim.stepping import ChunkStepper, WingPlugins, warning_name
+from mjflap.sim.trajectory import (
     N_OUT,
     O_FORCE,
     O_POWER,
     O_TORQUE,
-    ST_STATE,
-    ST_WARNING,
-    W_ACT,
-    run_steps,
-    step_kernel,
+    WINDOW_ROWS,
+    StepRecord,
+    Trajectory,
+    trajectory_from_rows,
 )
-from mjflap.sim.libmujoco import CALLBACKS, step_functions
-from mjflap.sim.model import (
-    HOVER_KEY,
-    ROOT_JOINT,
-    THORAX,
-    air_properties,
-    check_model,
-)
-from mjflap.sim.trajectory import WINDOW_ROWS, StepRecord, Trajectory, trajectory_from_rows
 
 __all__ = ["Simulation", "held_model", "load_simulation"]
 
@@ -90,23 +82,33 @@ def _vector(value: Any, size: int, what: str) -> np.ndarray:
     return arr
 
 
+def _wind(value: Any, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{what}: wind must be 3 finite numbers [m/s], got {value!r}")
+    return arr
+
+
 class Simulation:
     """An mjflap insect in MuJoCo with prescribed wing kinematics and
-    quasi-steady aerodynamics injected at every step.
+    quasi-steady aerodynamics, both MuJoCo engine plugins.
 
     Parameters
     ----------
     model : mujoco.MjModel
-        Insect model (checked: missing joints, sites, actuators are listed).
+        Insect model with ``mjflap.wing`` plugins on its wing bodies and an
+        ``mjflap.kinematics`` plugin (checked: missing joints, sites,
+        actuators, plugins are listed). The simulation writes its
+        coefficients and kinematics into it (:meth:`set_kinematics`).
     kinematics : WingKinematics
-        Eq 2.1 kinematics of the right wing.
+        Eq 2.1 kinematics of the right wing (Fourier series).
     coeffs : CoefficientSet
         BEM or CIQSM coefficients for the model's wing planform (rescaled to
         the model's air density if that differs).
     kinematics_left : WingKinematics, optional
         Of the left wing (default: mirror image of the right).
     wind : sequence of 3 float
-        Uniform air velocity, world frame [m/s].
+        Uniform air velocity, world frame [m/s] (:attr:`wind`).
     fixed_body : bool, optional
         The model holds the body still (no free joint); None infers it from
         the model, True with a free-joint model is an error (build the held
@@ -127,18 +129,15 @@ class Simulation:
         that observers drain per chunk (``on_chunk`` / :meth:`recorded`);
         before rows are overwritten each observer's ``release_rows(sim)`` is
         called (if it has one), so memory does not grow with the flight.
+    chunked : bool
+        :meth:`advance` steps whole chunks in MuJoCo's loop (default); False:
+        one :meth:`step` at a time.
     """
 
     def __init__(self, model: mujoco.MjModel, kinematics: WingKinematics,
                  coeffs: CoefficientSet, *, kinematics_left: WingKinematics | None = None,
                  wind: Sequence[float] = (0.0, 0.0, 0.0), fixed_body: bool | None = None,
                  observers: Sequence = (), record_every: int = 1) -> None:
-        if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
-            raise SimulationError(
-                "Simulation: integrator RK4 is not supported: it evaluates forces four times per "
-                "step, but the aerodynamic loads are injected once per step between mj_step1 and "
-                "mj_step2 (MuJoCo would silently integrate with Euler). Use implicitfast, "
-                "implicit or Euler.")
         free = bool(np.any(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE))
         if fixed_body and free:
             raise InputError("Simulation: fixed_body=True but the model has a free joint "
@@ -151,35 +150,41 @@ class Simulation:
         observers = tuple(observers)
         for ob in observers:
             self._check_observer(ob)
+        if not isinstance(coeffs, CoefficientSet):
+            raise InputError(f"Simulation: coeffs must be a CoefficientSet, got {type(coeffs)}")
         density, _ = air_properties(model)
         if not math.isclose(coeffs.density, density, rel_tol=1e-12):
             coeffs = coeffs.rescaled(coeffs.planform, density)
+        check_coefficients(model, coeffs)
         self.model = model
-        self.data = mujoco.MjData(model)
+        try:
+            self.data = mujoco.MjData(model)
+        except (mujoco.FatalError, ValueError) as exc:
+            raise SimulationError(f"Simulation: MuJoCo could not make the model's data: {exc}"
+                                  ) from exc
         self.fixed_body = not free
-        self.kinematics = kinematics
         self.coeffs = coeffs
-        self.actuation = Actuation(model, kinematics, kinematics_left)
-        self.injector = AeroInjector(model, self.data, coeffs, actuation=self.actuation,
-                                     wind=wind, record_every=record_every)
+        self.wings = WingPlugins(model)
+        self._wind_value = _wind(wind, "Simulation")
+        self._record_every = record_every
         self._observers = observers
-        #: run() takes the compiled chunked path when it can (see :meth:`advance`)
         self.chunked = True
+        self.stepper = ChunkStepper(model, self.data)
         n0 = 1 + model.nq + model.nv
+        nl = n0 + 12 + 2 * N_OUT
         #: columns of a recorded row (:meth:`recorded`): time, qpos, qvel, reference
-        #: angle and rate of the six hinges, loads (2 * N_OUT, layout of
-        #: :attr:`AeroInjector.out`), ctrl applied during the step, act after it
+        #: angle and rate of the six hinges, loads (2 * N_OUT, layout ``O_*`` of
+        #: :mod:`mjflap.sim.trajectory`), ctrl applied during the step, act after it
         self.layout = {"time": slice(0, 1), "qpos": slice(1, 1 + model.nq),
                        "qvel": slice(1 + model.nq, n0), "target": slice(n0, n0 + 6),
-                       "target_rate": slice(n0 + 6, n0 + 12),
-                       "loads": slice(n0 + 12, n0 + 12 + 2 * N_OUT),
-                       "ctrl": slice(n0 + 12 + 2 * N_OUT, n0 + 12 + 2 * N_OUT + model.nu),
-                       "act": slice(n0 + 12 + 2 * N_OUT + model.nu,
-                                    n0 + 12 + 2 * N_OUT + model.nu + model.na)}
-        self._ncol = n0 + 12 + 2 * N_OUT + model.nu + model.na
+                       "target_rate": slice(n0 + 6, n0 + 12), "loads": slice(n0 + 12, nl),
+                       "ctrl": slice(nl, nl + model.nu),
+                       "act": slice(nl + model.nu, nl + model.nu + model.na)}
+        self._ncol = nl + model.nu + model.na
         self._key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY)
         self._thorax = model.body(THORAX).id
         self._keep = True
+        self.set_kinematics(kinematics, kinematics_left)
         self.reset()
 
     # ------------------------------------------------------------------
@@ -195,13 +200,24 @@ class Simulation:
 
     @property
     def wind(self) -> np.ndarray:
-        """Uniform, steady air velocity, world frame [m/s] (a copy; set at construction)."""
-        return self.injector.wind.copy()
+        """Uniform air velocity, world frame [m/s] (a copy).
+
+        Settable: a new wind acts from the next step on (a gust is a wind
+        set between steps); it lives in the ``mjflap.wing`` plugins' state,
+        so it is part of the MuJoCo state (``mj_getState``) and kept by
+        :meth:`set_state` and :meth:`reset`.
+        """
+        return self._wind_value.copy()
+
+    @wind.setter
+    def wind(self, wind: Sequence[float]) -> None:
+        self._wind_value = _wind(wind, "Simulation.wind")
+        self.wings.set_wind(self.data, self._wind_value)
 
     @property
     def record_every(self) -> int:
         """Every n-th step is kept in the trajectory (set at construction)."""
-        return self.injector.record_every
+        return self._record_every
 
     @property
     def keep_trajectory(self) -> bool:
@@ -214,7 +230,49 @@ class Simulation:
         if not self._keep and self._rec.shape[0] > WINDOW_ROWS:
             self._rebase()
             self._rec = self._rec[:WINDOW_ROWS].copy()
-            self._bind()
+            self._cap = self._base + self._rec.shape[0] * self._record_every
+
+    @property
+    def lagged_qacc(self) -> np.ndarray:
+        """(nv,) joint accelerations the next step's added-mass terms use: the
+        effective acceleration of the previous step (plugin state; 0 for dofs
+        that move no wing) [rad/s^2, m/s^2]."""
+        return self.wings.lag(self.data)
+
+    def set_kinematics(self, kinematics: WingKinematics | Actuation,
+                       kinematics_left: WingKinematics | None = None) -> None:
+        """Fly other wing kinematics from the next step on (the phase f t of sim time goes on).
+
+        The packed Fourier series goes into the model's ``mjflap_kinematics``
+        numeric, which the ``mjflap.kinematics`` plugin reads at every step
+        (:func:`mjflap.sim.model.set_kinematics`); the lag state and the
+        recorded steps carry over.
+
+        Parameters
+        ----------
+        kinematics : WingKinematics or Actuation
+            Right wing's (eq 2.1; Fourier series) or an :class:`Actuation` of
+            :attr:`model`.
+        kinematics_left : WingKinematics, optional
+            Left wing's (default the right's mirror image; ignored with an Actuation).
+
+        Raises
+        ------
+        InputError
+            If the kinematics are not Fourier series or do not fit the model's
+            numeric.
+        """
+        try:
+            act = (kinematics if isinstance(kinematics, Actuation)
+                   else Actuation(self.model, kinematics, kinematics_left))
+        except mujoco.FatalError as exc:  # mj_inverse of the feedforward fit
+            raise SimulationError(f"Simulation: MuJoCo error fitting the feedforward: {exc}"
+                                  ) from exc
+        if not act.fast:
+            raise InputError("Simulation: the mjflap.kinematics plugin drives Fourier-series "
+                             "kinematics only (these are not all FourierSeries)")
+        plugin.set_kinematics(self.model, self.data, act)
+        self.actuation, self.kinematics = act, act.kinematics[0]
 
     # ---- observers ------------------------------------------------------
     @staticmethod
@@ -231,8 +289,8 @@ class Simulation:
     def add_observer(self, observer: Any) -> None:
         """Call ``observer`` after every following step.
 
-        Per-step observers get ``on_step(sim, record)``; on the compiled chunked
-        path (:meth:`advance`) ``on_chunk(sim, start, stop)`` instead, if they
+        Per-step observers get ``on_step(sim, record)``; on the chunked path
+        (:meth:`advance`) ``on_chunk(sim, start, stop)`` instead, if they
         define it (``chunk_boundary(sim)`` and ``chunk_ok(sim)`` are optional).
 
         Parameters
@@ -249,7 +307,6 @@ class Simulation:
         if any(ob is observer for ob in self._observers):
             raise InputError(f"Simulation.add_observer: {observer!r} is already observing")
         self._observers = (*self._observers, observer)
-        self._bind()
 
     def remove_observer(self, observer: Any) -> None:
         """Stop calling ``observer``.
@@ -268,7 +325,6 @@ class Simulation:
         if len(kept) == len(self._observers):
             raise InputError(f"Simulation.remove_observer: {observer!r} is not observing")
         self._observers = kept
-        self._bind()
 
     # ---- state ------------------------------------------------------------
     def reset(self) -> None:
@@ -276,7 +332,7 @@ class Simulation:
 
         The body at rest in the keyframe pose, then :meth:`set_state` (controls
         at t = 0, warnings cleared, accelerations made consistent with the loads,
-        trajectory emptied).
+        trajectory emptied). The wind stays :attr:`wind`.
         """
         m, d = self.model, self.data
         if self._key >= 0:
@@ -287,20 +343,20 @@ class Simulation:
         self.set_state()
 
     def set_state(self, *, qpos: Any = None, qvel: Any = None, act: Any = None,
-                  time: float | None = None, qacc: Any = None) -> None:
+                  time: float | None = None, qacc: Any = None,
+                  keep_lag: bool = False) -> None:
         """Set the state and prime the lagged accelerations; the trajectory restarts here.
 
         Writes the given parts of the state (None keeps the value in
-        :attr:`data`, e.g. after ``mujoco.mj_setState``), sets the controls for
-        ``time``, clears MuJoCo's warnings and the wings' rows of
-        ``xfrc_applied`` (other bodies' applied forces are kept), and primes the
-        loads: ``mj_forward``, then twice :meth:`AeroInjector.prime` ->
-        :meth:`AeroInjector.compute` -> ``mj_forward`` (so that the accelerations
-        of the added-mass terms, lagged by one step, are consistent with the
-        loads they produce), then the previous step's accelerations: ``qacc``
-        if given, else those of the last ``mj_forward``
-        (:meth:`AeroInjector.prime`). The step counter and the trajectory
-        restart at this state.
+        :attr:`data`, e.g. after ``mujoco.mj_setState``), writes :attr:`wind`
+        into the plugins' state, clears MuJoCo's warnings and primes the
+        lag state of the ``mjflap.wing`` plugins: ``mj_forward`` without
+        aerodynamic loads, then twice
+        "lag := data.qacc, ``mj_forward``" (so that the accelerations of the
+        added-mass terms, lagged by one step, are consistent with the loads
+        they produce), then the previous step's accelerations: ``qacc`` if
+        given, else those of the last ``mj_forward``. The step counter and the
+        trajectory restart at this state.
 
         Parameters
         ----------
@@ -315,10 +371,12 @@ class Simulation:
             Simulation time [s] (the kinematics' phase).
         qacc : array_like, shape (nv,), optional
             Joint accelerations of the previous step [m/s^2, rad/s^2]: the next
-            step's lagged added-mass terms use
-            ``(qvel - (qvel - dt qacc)) / dt``. To continue a run bit for bit,
-            pass a qacc for which ``qvel - dt qacc`` equals the starting qvel
-            of the previous step exactly (as a flight-log replay does).
+            step's lagged added-mass terms use them (:attr:`lagged_qacc`; pass
+            that of a run to continue it bit for bit).
+        keep_lag : bool
+            Keep the plugins' lag state as it is in :attr:`data` (e.g. set with
+            ``mujoco.mj_setState`` from a logged full-physics state, as a
+            flight-log replay does); no priming.
 
         Raises
         ------
@@ -336,37 +394,33 @@ class Simulation:
             getattr(d, name)[:] = arr
         if time is not None:
             d.time = float(time)
-        t = float(d.time)
-        inj = self.injector
-        self.actuation.apply(d, t)
         d.warning.number[:] = 0
-        d.xfrc_applied[inj.wing_ids] = 0.0
-        mujoco.mj_forward(m, d)
-        for _ in range(2):
-            inj.prime()
-            inj.compute(t)
-            mujoco.mj_forward(m, d)
-        if lag is not None:
-            d.qacc[:] = lag
-        inj.prime()
+        if not keep_lag:
+            self.wings.set_wind(d, self._wind_value)
+            self.wings.switch(d, False)
+            self._forward()  # the accelerations without aerodynamic loads
+            self.wings.switch(d, True)
+            for _ in range(2):
+                self.wings.set_lag(d, d.qacc)
+                self._forward()
+            self.wings.set_lag(d, d.qacc if lag is None else lag)
+        else:
+            self._wind_value = self.wings.wind(d)
         self.step_count = 0
         self._base = 0  # first step of the recording buffer (a record_every multiple)
         self._rec = np.zeros((1024 if self._keep else WINDOW_ROWS, self._ncol))
-        self._bind()
+        self._cap = self._rec.shape[0] * self._record_every
 
-    # ---- stepping ---------------------------------------------------------
-    def _bind(self) -> None:
-        """Bind what :meth:`step` touches into one tuple (attribute look-ups cost
-        more than the aerodynamics); called whenever one of them changes."""
-        m, d = self.model, self.data
-        args = self.injector.kernel_args
-        act = self.actuation
-        self._cap = self._base + self._rec.shape[0] * self.record_every
-        self._hot = (mujoco.mj_step1, mujoco.mj_step2, step_kernel, m, d, args.buf, args.warn,
-                     args.ip, args.fp, args.ws, None if act.fast else act.apply,
-                     args.ws[W_ACT:W_ACT + 3, 0:6], self.layout["act"] if m.na else None,
-                     self._observers, self.record_every)
+    def _forward(self) -> None:
+        """``mj_forward``; a MuJoCo error becomes a :class:`SimulationError`."""
+        try:
+            mujoco.mj_forward(self.model, self.data)
+        except mujoco.FatalError as exc:
+            msg = str(exc).replace("\n", " ")
+            raise SimulationError(f"Simulation.set_state: MuJoCo error in mj_forward: {msg}",
+                                  partial=None) from exc
 
+    # ---- recording buffer ------------------------------------------------
     def _grow(self, rows: int) -> None:
         if not self._keep:
             return  # a fixed window (_rebase)
@@ -381,13 +435,13 @@ class Simulation:
                                  ) from None
             new[: self._rec.shape[0]] = self._rec
             self._rec = new
-            self._bind()
+            self._cap = self._base + size * self._record_every
 
     def _rebase(self) -> None:
         """Start the window at the current step (keep_trajectory False): the
         observers release the rows they were given, the row of the window's
         new first step is carried over."""
-        e = self.record_every
+        e = self._record_every
         base = self.step_count // e * e
         if base == self._base:
             return
@@ -399,7 +453,7 @@ class Simulation:
         if r < self._rec.shape[0]:
             self._rec[0] = self._rec[r]
         self._base = base
-        self._bind()
+        self._cap = self._base + self._rec.shape[0] * e
 
     def reserve(self, steps: int) -> None:
         """Make room in the trajectory buffer for ``steps`` more steps.
@@ -413,85 +467,105 @@ class Simulation:
             Steps beyond :attr:`step_count` (with ``keep_trajectory`` False
             the window is fixed: nothing to reserve).
         """
-        self._grow((self.step_count + int(steps) - self._base) // self.record_every + 1)
+        self._grow((self.step_count + int(steps) - self._base) // self._record_every + 1)
 
+    def _room(self, todo: int) -> int:
+        """Steps (<= todo) that fit the buffer from :attr:`step_count` on."""
+        k0 = self.step_count
+        if k0 + todo > self._cap:
+            if self._keep:
+                self._grow((k0 + todo - self._base) // self._record_every + 1)
+            else:  # the window is full: start anew
+                self._rebase()
+                todo = min(todo, self._cap - k0)
+        return todo
+
+    # ---- stepping ---------------------------------------------------------
     def step(self) -> None:
-        """Advance one timestep: ``mj_step1``, controls + loads (the kernel), ``mj_step2``.
+        """Advance one timestep: one ``mujoco.mj_step`` (the plugins compute controls
+        and loads inside it), recorded.
 
         Observers get ``on_step`` after it. Raises :class:`SimulationError` on
-        divergence (MuJoCo warning, non-finite state or loads).
+        a MuJoCo error or warning or a non-finite state or load.
         """
-        (step1, step2, kernel, m, d, buf, warn, ip, fp, ws, slow_act, ref, act_cols,
-         observers, every) = self._hot
         k = self.step_count
-        if k >= self._cap:
-            self._grow((k - self._base) // every + 1) if self._keep else self._rebase()
-        rec = self._rec
-        kb = k - self._base  # the kernel's step index within the buffer (same k % every)
-        t = d.time  # advanced by MuJoCo (time += timestep)
-        step1(m, d)
-        if slow_act is not None:
-            slow_act(d, t, out=ref)
-        status = kernel(t, kb, buf, warn, ip, fp, ws, rec)
-        if status:
-            self._fail(status)
-        step2(m, d)
-        if act_cols is not None and k % every == 0:
-            rec[kb // every, act_cols] = d.act  # act after the step
-        self.step_count = k + 1
-        if observers:
-            self._notify(k, t)
+        self._room(1)
+        self._step_once(k)
+        if self._observers:
+            self._notify(k)
 
-    def _notify(self, k: int, t: float) -> None:
-        out = self.injector.out
-        rec = StepRecord(step=k, time=float(t),
-                         qpos=self._row_state(k, "qpos"), qvel=self._row_state(k, "qvel"),
-                         force=out[:, O_FORCE:O_FORCE + 3].copy(),
-                         torque=out[:, O_TORQUE:O_TORQUE + 3].copy(),
-                         power=out[:, O_POWER].copy(),
-                         joint_target=self.injector.reference_targets[0].copy(),
-                         data=self.data)
+    def _step_once(self, k: int) -> None:
+        """Step k through the bindings, its row recorded (k == step_count)."""
+        m, d, e = self.model, self.data, self._record_every
+        row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch_row()
+        lay = self.layout
+        row[0] = d.time
+        row[lay["qpos"]] = d.qpos
+        row[lay["qvel"]] = d.qvel
+        try:
+            mujoco.mj_step(m, d)
+        except mujoco.FatalError as exc:
+            self._fail(k, float(row[0]), f"MuJoCo error: {exc}".replace("\n", " "), exc)
+        why = warning_name(d.warning.number)
+        if why:
+            self._fail(k, float(row[0]), f"MuJoCo warning {why}; MuJoCo may have reset "
+                                          "the data")
+        loads = d.sensordata[self.wings.load_columns]
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
+                and np.isfinite(loads).all()):
+            self._fail(k, float(row[0]), "non-finite state or aerodynamic loads")
+        ids = self.actuation.actuator_ids
+        row[lay["target"]] = d.ctrl[ids[0]]
+        row[lay["target_rate"]] = d.ctrl[ids[1]]
+        row[lay["loads"]] = loads
+        row[lay["ctrl"]] = d.ctrl
+        row[lay["act"]] = d.act
+        self.step_count = k + 1
+
+    def _scratch_row(self) -> np.ndarray:
+        """A row for a step that is not kept (record_every > 1)."""
+        if getattr(self, "_scratch", None) is None:
+            self._scratch = np.zeros(self._ncol)
+        return self._scratch
+
+    def _notify(self, k: int) -> None:
+        e = self._record_every
+        row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch_row()
+        lay = self.layout
+        loads = row[lay["loads"]].reshape(2, N_OUT)
+        kept = k % e == 0
+        rec = StepRecord(step=k, time=float(row[0]),
+                         qpos=row[lay["qpos"]].copy() if kept else np.full(self.model.nq, np.nan),
+                         qvel=row[lay["qvel"]].copy() if kept else np.full(self.model.nv, np.nan),
+                         force=loads[:, O_FORCE:O_FORCE + 3].copy(),
+                         torque=loads[:, O_TORQUE:O_TORQUE + 3].copy(),
+                         power=loads[:, O_POWER].copy(),
+                         joint_target=row[lay["target"]].copy(), data=self.data,
+                         joint_target_rate=row[lay["target_rate"]].copy(), loads=loads.copy())
         for ob in self._observers:
             ob.on_step(self, rec)
 
-    def _row_state(self, k: int, what: str) -> np.ndarray:
-        m = self.model
-        if k % self.record_every == 0:
-            row = self._rec[(k - self._base) // self.record_every]
-            return (row[1:1 + m.nq] if what == "qpos" else row[1 + m.nq:1 + m.nq + m.nv]).copy()
-        return np.full(m.nq if what == "qpos" else m.nv, np.nan)  # not kept this step
-
-    def _fail(self, status: int) -> None:
-        """Raise for a kernel status found at the start of step ``step_count``."""
-        k = self.step_count
-        if status >= ST_WARNING:
-            name = mujoco.mjtWarning(status - ST_WARNING).name
-            count = int(self.data.warning.number[status - ST_WARNING])
-            why = f"MuJoCo warning {name} (count {count}; MuJoCo may have reset the data)"
-            k -= 1  # raised while integrating the previous step
-        elif status == ST_STATE:
-            why = "non-finite qpos, qvel or qacc"
-            k -= 1
-        else:
-            why = "non-finite aerodynamic loads (coefficients or state out of range)"
-        k = max(k, 0)
+    def _fail(self, k: int, t: float, why: str, cause: BaseException | None = None) -> None:
+        """Raise for step ``k`` (starting at sim time ``t``), the steps before it kept."""
+        self.step_count = k
         kept = "" if self._keep else f" (the recording window from step {self._base})"
-        t = k * self.model.opt.timestep
-        raise SimulationError(f"simulation diverged in step {k} (sim time {t:.6g} s): {why}; "
+        what = "failed" if cause is not None else "diverged"
+        raise SimulationError(f"simulation {what} in step {k} (sim time {t:.6g} s): {why}; "
                               f"the trajectory up to the last good step{kept} is in err.partial",
-                              partial=self.trajectory())
+                              partial=self.trajectory()) from cause
 
     def check(self) -> None:
         """Raise :class:`SimulationError` if the current state is bad.
 
-        Used after the last step of a run; otherwise the next step's kernel checks it.
+        Every step checks its own result; this checks :attr:`data` as it is
+        now (a MuJoCo warning or a non-finite qpos or qvel), e.g. after editing it.
         """
         d = self.data
-        w = d.warning.number
-        if np.any(w > 0):
-            self._fail(ST_WARNING + int(np.argmax(w > 0)))
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            self._fail(ST_STATE)
+        why = warning_name(d.warning.number)
+        if not why and not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            why = "non-finite qpos or qvel"
+        if why:
+            self._fail(self.step_count, float(d.time), why)
 
     def run(self, wingbeats: float, *,
             progress: Callable[[float], None] | None = None) -> Trajectory:
@@ -513,27 +587,18 @@ class Simulation:
             raise InputError(f"Simulation.run: wingbeats must be > 0, got {wingbeats!r}")
         n = int(round(wingbeats * self.steps_per_wingbeat))
         self.advance(n, progress=progress)
-        self.check()
         return self.trajectory()
 
     def fast_path(self) -> str:
-        """Why :meth:`advance` (and :meth:`run`) would step in Python, one step at a time.
+        """Why :meth:`advance` (and :meth:`run`) would step one :meth:`step` at a time.
 
         Returns
         -------
         str
-            The reason, or "" when they take the compiled chunked path.
+            The reason, or "" when they step whole chunks in MuJoCo's loop.
         """
         if not self.chunked:
             return "chunked stepping switched off (sim.chunked = False)"
-        if not self.actuation.fast:
-            return "kinematics are not Fourier series (actuation evaluated in Python)"
-        api = step_functions()
-        if isinstance(api, str):
-            return api
-        for name in CALLBACKS:
-            if getattr(mujoco, "get_" + name)() is not None:
-                return f"a MuJoCo callback {name} is installed"
         for ob in self._observers:
             if not callable(getattr(ob, "on_chunk", None)):
                 return f"observer {ob!r} has no on_chunk(sim, start, stop)"
@@ -543,18 +608,18 @@ class Simulation:
         return ""
 
     def advance(self, steps: int, *, progress: Callable[[float], None] | None = None) -> None:
-        """Advance a number of steps, in compiled chunks when :meth:`fast_path` allows.
+        """Advance a number of steps, in whole chunks of MuJoCo's loop when
+        :meth:`fast_path` allows.
 
-        On the chunked path the whole loop (``mj_step1``, controls + loads,
-        ``mj_step2``, recording, divergence checks) runs in one numba function
-        calling MuJoCo's C API, chunks of steps at a time, bit-identical to
-        stepping with :meth:`step`. With ``keep_trajectory`` False a chunk
-        also ends where the recording window is full. Between chunks, observers get
-        ``on_chunk(sim, start, stop)`` (steps start..stop-1 are recorded,
-        :meth:`recorded`); a chunk ends where ``progress`` is due (about every
-        1 %) or an observer's ``chunk_boundary(sim)`` (steps until it wants the
-        next call) says. Otherwise :meth:`step` is called ``steps`` times
-        (observers get ``on_step``).
+        A chunk is :meth:`mjflap.sim.stepping.ChunkStepper.rollout`, recorded
+        per step, bit-identical to stepping with :meth:`step`. With
+        ``keep_trajectory`` False a chunk also ends where the recording
+        window is full. Between chunks, observers get ``on_chunk(sim, start,
+        stop)`` (steps start..stop-1 are recorded, :meth:`recorded`); a chunk
+        ends where ``progress`` is due (about every 1 %) or an observer's
+        ``chunk_boundary(sim)`` (steps until it wants the next call) says.
+        Otherwise :meth:`step` is called ``steps`` times (observers get
+        ``on_step``).
 
         Parameters
         ----------
@@ -569,42 +634,66 @@ class Simulation:
         self.reserve(n)
         pchunk = max(1, n // 100) if progress else n
         if self.fast_path():
-            step = self.step
             done = 0
             while done < n:
                 for _ in range(min(pchunk, n - done)):
-                    step()
+                    self.step()
                 done += min(pchunk, n - done)
                 if progress:
                     progress(done / n)
             return
-        fns = step_functions()
-        mptr, dptr = self.model._address, self.data._address
-        buf, warn, ip, fp, ws = self.injector.kernel_args
         hints = [h for h in (getattr(ob, "chunk_boundary", None) for ob in self._observers) if h]
-        chunk_obs = [ob.on_chunk for ob in self._observers]
         done, due = 0, pchunk
         while done < n:
             todo = min(n, due) - done
             for h in hints:
                 todo = min(todo, max(1, int(h(self))))
             k0 = self.step_count
-            if not self._keep and k0 + todo > self._cap:  # the window is full: start anew
-                self._rebase()
-                todo = min(todo, self._cap - k0)
-            did, _, status = run_steps(fns, mptr, dptr, float(self.data.time), k0 - self._base,
-                                       todo, buf, warn, ip, fp, ws, self._rec)
-            self.step_count = k0 + did
-            done += did
-            if did:
-                for cb in chunk_obs:
-                    cb(self, k0, k0 + did)
-            if status:
-                self._fail(status)
+            todo = self._room(todo)
+            self._chunk(k0, todo)
+            for ob in self._observers:
+                ob.on_chunk(self, k0, k0 + todo)
+            done += todo
             if progress and done >= due:
                 progress(done / n)
                 due = min(n, due + pchunk)
 
+    def _chunk(self, k0: int, n: int) -> None:
+        """Steps k0..k0+n-1 in MuJoCo's loop, recorded; on a failure, stepped
+        again one at a time to find the step (observers get the rows before it)."""
+        m, d, e = self.model, self.data, self._record_every
+        start = np.concatenate([[d.time], d.qpos, d.qvel])
+        got = self.stepper.rollout(n)
+        if got is None:
+            try:
+                for k in range(k0, k0 + n):
+                    self._step_once(k)
+            except SimulationError:
+                if self.step_count > k0:
+                    for ob in self._observers:
+                        ob.on_chunk(self, k0, self.step_count)
+                raise
+            return
+        state, ctrl, sens = got
+        ns = 1 + m.nq + m.nv
+        ks = np.arange(-(-k0 // e) * e, k0 + n, e)  # the kept steps of the chunk
+        if ks.size:
+            j = ks - k0
+            rows = self._rec[(ks[0] - self._base) // e:(ks[-1] - self._base) // e + 1]
+            lay = self.layout
+            if j[0] == 0:
+                rows[0, :ns] = start
+                rows[1:, :ns] = state[j[1:] - 1, :ns]
+            else:
+                rows[:, :ns] = state[j - 1, :ns]
+            ids = self.actuation.actuator_ids
+            c = ctrl[j]
+            rows[:, lay["target"]] = c[:, ids[0]]
+            rows[:, lay["target_rate"]] = c[:, ids[1]]
+            rows[:, lay["loads"]] = sens[j][:, self.wings.load_columns]
+            rows[:, lay["ctrl"]] = c
+            rows[:, lay["act"]] = state[j, ns:ns + m.na]
+        self.step_count = k0 + n
     # ---- results ------------------------------------------------------------
     def recorded(self, start: int, stop: int) -> np.ndarray:
         """Raw recorded rows of a range of steps.
@@ -625,7 +714,7 @@ class Simulation:
         InputError
             For steps no longer kept (``keep_trajectory`` False: before the window).
         """
-        e = self.record_every
+        e = self._record_every
         b = self._base // e
         if -(-start // e) < b:
             raise InputError(f"Simulation.recorded: step {start} is no longer kept (the "
@@ -642,13 +731,13 @@ class Simulation:
             :meth:`set_state` (with ``keep_trajectory`` False: those of the
             current window, from step ``meta["first_step"]``).
         """
-        e = self.record_every
+        e = self._record_every
         rec = self._rec[:-(-self.step_count // e) - self._base // e]
         return trajectory_from_rows(
             rec, self.model.nq, self.model.nv, self.actuation.qpos_adr,
             timestep=float(self.model.opt.timestep), frequency=float(self.kinematics.frequency),
             meta={"kinematics": self.kinematics.name, "coefficients": self.coeffs.name,
-                  "wind_m_s": self.injector.wind.tolist(), "fixed_body": self.fixed_body,
+                  "wind_m_s": self._wind_value.tolist(), "fixed_body": self.fixed_body,
                   "record_every": e} | ({"first_step": self._base} if self._base else {}))
 
     def body_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -671,62 +760,11 @@ class Simulation:
 
     def __exit__(self, *exc) -> None:
         self._observers = ()
-        self._bind()
 
 
 # --------------------------------------------------------------------------
 # Loading
 # --------------------------------------------------------------------------
-
-
-def _held_spec(spec: mujoco.MjSpec) -> mujoco.MjSpec:
-    """Remove the free root joint (the thorax becomes welded at its pose) and
-    drop its entries from the keyframes."""
-    root = spec.joint(ROOT_JOINT)
-    if root is None:
-        return spec
-    spec.delete(root)
-    for key in spec.keys:
-        if len(key.qpos) >= 7:
-            key.qpos = list(key.qpos)[7:]
-        if len(key.qvel) >= 6:
-            key.qvel = list(key.qvel)[6:]
-    return spec
-
-
-def held_model(model_path: str | Path | None = None) -> mujoco.MjModel:
-    """The insect model with its body held still (welded to the world at the thorax pose).
-
-    Parameters
-    ----------
-    model_path : str or Path, optional
-        An mjflap model file; default the hawkmoth built from its morphology.
-
-    Returns
-    -------
-    mujoco.MjModel
-        The model without its free root joint (keyframes trimmed to match).
-
-    Raises
-    ------
-    InputError
-        If the file is missing or MuJoCo cannot load it.
-    """
-    from mjflap.sim.model import build_spec
-    from mjflap.sim.morphology import hawkmoth_morphology
-
-    if model_path is None:
-        spec = build_spec(hawkmoth_morphology(), free=False)
-    else:
-        path = Path(model_path)
-        if not path.is_file():
-            raise InputError(f"load_simulation: no model file at {str(path)!r}")
-        try:
-            spec = _held_spec(mujoco.MjSpec.from_file(str(path)))
-        except ValueError as exc:
-            raise InputError(f"load_simulation: MuJoCo could not load {str(path)!r}: {exc}"
-                             ) from exc
-    return spec.compile()
 
 
 def load_simulation(model_path: str | Path | None = None, kinematics: str | WingKinematics =
@@ -761,13 +799,13 @@ def load_simulation(model_path: str | Path | None = None, kinematics: str | Wing
     from mjflap.core import coefficients
     from mjflap.core.kinematics import preset
     from mjflap.core.wing import hawkmoth_planform
-    from mjflap.sim.model import load_model
 
-    model = held_model(model_path) if fixed_body else load_model(model_path)
-    check_model(model)
     kin = preset(kinematics) if isinstance(kinematics, str) else kinematics
-    density, _ = air_properties(model)
+    density, _ = air_properties(coefficient_model(model_path, fixed_body=fixed_body))
     cs = (coefficients.load(aero, planform=hawkmoth_planform(), density=density)
           if isinstance(aero, str) else aero)
+    if not math.isclose(cs.density, density, rel_tol=1e-12):
+        cs = cs.rescaled(cs.planform, density)
+    model = coefficient_model(model_path, cs, fixed_body=fixed_body)
     return Simulation(model, kin, cs, wind=wind, fixed_body=fixed_body or None,
                       observers=observers, record_every=record_every)

@@ -22,19 +22,21 @@ import numpy as np
 
 from mjflap.core.regressors import GROUP_NAMES
 from mjflap.errors import InputError
-from mjflap.sim.kernel import (
-    N_OUT,
-    O_FORCE,
-    O_FORCE_TERMS,
-    O_POWER,
-    O_POWER_TERMS,
-    O_TORQUE,
-    O_TORQUE_TERMS,
-)
 from mjflap.sim.model import WING_JOINTS
 
-__all__ = ["WINDOW_ROWS", "FlightSummary", "StepRecord", "Trajectory", "load_trajectory",
-           "trajectory_from_rows"]
+__all__ = ["N_OUT", "O_FORCE", "O_FORCE_TERMS", "O_POWER", "O_POWER_TERMS", "O_TORQUE",
+           "O_TORQUE_TERMS", "WINDOW_ROWS", "FlightSummary", "StepRecord", "Trajectory",
+           "load_trajectory", "trajectory_from_rows"]
+
+# ---- one wing's row of loads (world frame): the 42 values of its mjflap.wing
+# plugin sensor (mjflap/plugin/README.md), recorded per step
+O_FORCE = 0  # (3) force [N]
+O_TORQUE = 3  # (3) torque about the pivot [N m]
+O_POWER = 6  # aerodynamic power eq 2.14 [W]
+O_FORCE_TERMS = 7  # (5, 3) per eq 2.3 term (tc, td, rc, am, rd)
+O_TORQUE_TERMS = 22  # (5, 3)
+O_POWER_TERMS = 37  # (5)
+N_OUT = 42
 
 #: Rows of a streamed recording window (``Simulation.keep_trajectory`` False):
 #: ~1 MB per 1000 rows for the hawkmoth (133 columns), a few wingbeats
@@ -259,6 +261,10 @@ class StepRecord:
         (:data:`mjflap.sim.model.WING_JOINTS` order).
     data : mujoco.MjData
         The live data after the step (state t_k + dt; do not modify).
+    joint_target_rate : ndarray, shape (6,), optional
+        Reference rate of the hinges during the step [rad/s].
+    loads : ndarray, shape (2, N_OUT), optional
+        Both wings' rows of loads (layout ``O_*``, world frame).
     """
 
     step: int
@@ -270,6 +276,8 @@ class StepRecord:
     power: np.ndarray
     joint_target: np.ndarray
     data: mujoco.MjData
+    joint_target_rate: np.ndarray | None = None
+    loads: np.ndarray | None = None
 
 
 class FlightSummary:

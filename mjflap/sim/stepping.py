@@ -1,0 +1,275 @@
+"""Stepping by MuJoCo's own compiled loop, with a record of every step.
+
+The aerodynamics and the prescribed kinematics are MuJoCo engine plugins
+(:mod:`mjflap.plugin`), so a step of an mjflap insect is a plain ``mj_step``.
+:class:`ChunkStepper` advances an ``MjData`` by whole chunks of steps through
+:meth:`mujoco.batch.Batch.rollout` (MuJoCo's C loop, GIL released, one
+simulation on the calling thread), recording after every step the full
+physics state (time, qpos, qvel, act, plugin state), the controls and the
+sensors; the data then holds exactly what as many ``mj_step`` calls would
+have left in it (the batch's own ``MjData`` is copied back; tested bit for
+bit against ``mj_step``). Measured on the hawkmoth (``bench_step.py``): the
+chunk costs what ``mj_step(m, d, nstep=N)`` costs, a Python loop of
+``mj_step`` ~2.5 us more per step.
+
+Failures never leave the data half-way: a chunk in which MuJoCo raises an
+error (``mju_error``, e.g. a stack overflow), raises a warning (e.g.
+mjWARN_BADQACC, after which MuJoCo resets the data) or records a non-finite
+state or sensor value is not taken over -- :meth:`ChunkStepper.rollout`
+returns None with the data still at the chunk's start, and the caller steps
+the same chunk again one ``mj_step`` at a time (deterministic, so the same
+failure recurs at its exact step, see :meth:`mjflap.sim.Simulation.step`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from mjflap.sim import plugin
+
+__all__ = ["FULL_STATE", "INTEGRATION_STATE", "ChunkStepper", "WingPlugins", "warning_name"]
+
+#: what is recorded after each step: time, qpos, qvel, act, history, plugin state
+FULL_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+#: what a chunk starts from (full physics + user inputs + warmstart)
+INTEGRATION_STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+_RECORD = (FULL_STATE, "ctrl", "sensordata")
+
+
+def warning_name(number: np.ndarray) -> str:
+    """Name and count of the first raised MuJoCo warning in ``data.warning.number``.
+
+    Parameters
+    ----------
+    number : ndarray of int, shape (mjNWARNING,)
+        Warning counters.
+
+    Returns
+    -------
+    str
+        E.g. ``"mjWARN_BADQACC (count 1)"``, or "" when none is raised.
+    """
+    raised = np.flatnonzero(np.asarray(number) > 0)
+    if not raised.size:
+        return ""
+    i = int(raised[0])
+    return f"{mujoco.mjtWarning(i).name} (count {int(number[i])})"
+
+
+class ChunkStepper:
+    """Whole chunks of ``mj_step`` on one ``MjData``, recorded per step.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model; read live (edits to it, e.g. new kinematics written into
+        its numeric fields, act at the next chunk).
+    data : mujoco.MjData
+        The data advanced; between chunks it is the committed state.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.model, self.data = model, data
+        self._batch: mjbatch.Batch | None = None
+        self._row = np.zeros(mujoco.mj_stateSize(model, INTEGRATION_STATE))
+        self.nstate = mujoco.mj_stateSize(model, FULL_STATE)
+        self._cap = 0
+        self._out: dict = {}
+        #: why the last :meth:`rollout` returned None ("" after a good chunk)
+        self.failure = ""
+
+    def _ensure(self, n: int) -> mjbatch.Batch:
+        if self._batch is None:
+            b = mjbatch.Batch(self.model, 1, nthread=1, persistent=True)
+            b.set_models(self.model)  # the caller's model, read live
+            self._batch = b
+        if n > self._cap:
+            self._cap = max(n, 2 * self._cap, 256)
+            m = self.model
+            self._out = {FULL_STATE: np.zeros((1, self._cap, self.nstate)),
+                         "ctrl": np.zeros((1, self._cap, m.nu)),
+                         "sensordata": np.zeros((1, self._cap, m.nsensordata))}
+        return self._batch
+
+    def rollout(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Advance ``n`` steps in MuJoCo's loop.
+
+        Parameters
+        ----------
+        n : int
+            Steps (>= 1).
+
+        Returns
+        -------
+        (state, ctrl, sensordata) or None
+            After each step k: the full physics state (``mjSTATE_FULLPHYSICS``
+            order: time, qpos, qvel, act, ..., plugin state), the controls
+            applied during it and the sensors computed in it (at the state
+            before it, as ``mj_step`` leaves them), shapes (n, nstate),
+            (n, nu), (n, nsensordata); views, valid until the next call. None
+            when MuJoCo raised an error or a warning or a recorded value is
+            not finite (:attr:`failure` says which): the data is unchanged.
+        """
+        b = self._ensure(n)
+        m, d = self.model, self.data
+        mujoco.mj_getState(m, d, self._row, INTEGRATION_STATE)
+        b.state[0] = self._row
+        b.warning[...] = 0
+        out = {k: v[:, :n] for k, v in self._out.items()}
+        try:
+            b.rollout(n, record=_RECORD, out=out)
+        except mjbatch.SimulationError as e:
+            self.failure = f"MuJoCo error: {e}"
+            return None
+        state, ctrl, sens = out[FULL_STATE][0], out["ctrl"][0], out["sensordata"][0]
+        why = warning_name(b.warning[0, :, 1])
+        if why:
+            self.failure = f"MuJoCo warning {why}"
+            return None
+        if not (np.isfinite(state).all() and np.isfinite(sens).all()):
+            self.failure = "non-finite state or sensor value"
+            return None
+        b.get_data(0, d)
+        self.failure = ""
+        return state, ctrl, sens
+
+
+class WingPlugins:
+    """Where the two ``mjflap.wing`` plugin instances of an insect keep their state
+    and sensors (:mod:`mjflap.sim.plugin`; contract ``mjflap/plugin/README.md``),
+    looked up once so that reading and writing them per chunk is cheap.
+
+    Per wing instance (``aero_<side>`` on ``wing_<side>``): its
+    ``plugin_state`` holds the wind (3, world frame [m/s]), an on/off switch,
+    the lagged joint accelerations of the dofs moving the wing (nd), those
+    dofs' velocities at the start of the current step (nd) and a started
+    flag; its plugin sensor the wing's 42 loads (layout ``O_*`` of
+    :mod:`mjflap.sim.trajectory`, world frame).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        An insect model whose wing bodies carry ``mjflap.wing`` instances.
+
+    Raises
+    ------
+    InputError
+        If a wing body has no ``mjflap.wing`` instance or it has no sensor.
+    """
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        from mjflap.errors import InputError
+        from mjflap.sim.model import SIDES, WING_BODIES
+
+        inst = {i: name for name, i in plugin.wing_instances(model).items()}
+        sensors = plugin.wing_sensors(model)
+        self.instances, self.state_adr, self.sensor_adr, self.dofs = [], [], [], []
+        for side in SIDES:
+            b = model.body(WING_BODIES[side]).id
+            i = int(model.body_plugin[b])
+            if i not in inst:
+                raise InputError(f"model: body {WING_BODIES[side]!r} carries no mjflap.wing "
+                                 "plugin instance (<body><plugin plugin=\"mjflap.wing\" .../>)")
+            if inst[i] not in sensors:
+                raise InputError(f"model: the mjflap.wing instance {inst[i]!r} has no plugin "
+                                 "sensor (its 42 loads)")
+            dofs = [d for d in range(model.nv) if _moves(model, int(model.dof_bodyid[d]), b)]
+            self.instances.append(i)
+            self.state_adr.append(int(model.plugin_stateadr[i]))
+            self.sensor_adr.append(sensors[inst[i]].start)
+            self.dofs.append(np.array(dofs, dtype=np.int64))
+        #: sensordata columns of the right then the left wing's 42 loads
+        self.load_columns = np.concatenate([np.arange(a, a + 42) for a in self.sensor_adr])
+
+    def set_wind(self, data: mujoco.MjData, wind: np.ndarray) -> None:
+        """Write the uniform wind [m/s, world frame] into both instances' state.
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            The data (its ``plugin_state``).
+        wind : ndarray, shape (3,)
+            Air velocity, world frame [m/s].
+        """
+        w = plugin.STATE_WIND
+        for a in self.state_adr:
+            data.plugin_state[a + w:a + w + 3] = wind
+
+    def switch(self, data: mujoco.MjData, on: bool) -> None:
+        """Switch both wings' loads on or off (``plugin_state`` on/off entry).
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            The data.
+        on : bool
+            Loads on (the state after a reset) or off.
+        """
+        for a in self.state_adr:
+            data.plugin_state[a + plugin.STATE_ON] = float(bool(on))
+
+    def set_lag(self, data: mujoco.MjData, qacc: np.ndarray) -> None:
+        """Start the next step's added-mass terms from ``qacc``.
+
+        The lag state becomes ``qacc`` (of the wing's dofs), their current qvel, started.
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            The data (``qvel`` read, ``plugin_state`` written).
+        qacc : ndarray, shape (nv,)
+            The previous step's joint accelerations [rad/s^2, m/s^2].
+        """
+        q = plugin.STATE_QACC
+        st = data.plugin_state
+        for a, dofs in zip(self.state_adr, self.dofs, strict=True):
+            nd = len(dofs)
+            st[a + q:a + q + nd] = qacc[dofs]
+            st[a + q + nd:a + q + 2 * nd] = data.qvel[dofs]
+            st[a + q + 2 * nd] = 1.0
+
+    def lag(self, data: mujoco.MjData) -> np.ndarray:
+        """The lagged joint accelerations the next step uses.
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            The data.
+
+        Returns
+        -------
+        ndarray, shape (nv,)
+            [rad/s^2, m/s^2]; 0 for dofs that move no wing.
+        """
+        out = np.zeros(data.qvel.shape[0])
+        q = plugin.STATE_QACC
+        for a, dofs in zip(self.state_adr, self.dofs, strict=True):
+            out[dofs] = data.plugin_state[a + q:a + q + len(dofs)]
+        return out
+
+    def wind(self, data: mujoco.MjData) -> np.ndarray:
+        """The right wing instance's wind.
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            The data.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            Air velocity, world frame [m/s] (a copy).
+        """
+        a = self.state_adr[0] + plugin.STATE_WIND
+        return data.plugin_state[a:a + 3].copy()
+
+
+def _moves(model: mujoco.MjModel, a: int, b: int) -> bool:
+    """Whether body ``a`` is ``b`` or one of its ancestors (its dofs move ``b``)."""
+    while b > 0:
+        if a == b:
+            return True
+        b = int(model.body_parentid[b])
+    return False
