@@ -1,44 +1,31 @@
-"""Per-step cost of the simulation (issue: MuJoCo simulation layer, item 6).
+"""Per-step cost of mjflap's engine plugins (issue 11, item 7).
 
-    python scripts/bench_step.py [--json] [--steps 20000] [--repeat 7] [--components]
-                                 [--quick]
+    python scripts/bench_step.py [--json] [--steps 20000] [--repeat 7] [--quick]
 
-Measured side by side in one run, on the same hawkmoth model and state:
+Measured side by side in one run, both stepped by MuJoCo's compiled loop
+(``mujoco.mj_step(m, d, nstep=N)``) from the hover keyframe, free body:
 
-* ``bare_us``: ``mujoco.mj_step`` alone (no controls, no aerodynamics), called
-  from Python;
-* ``aero_us``: the full step -- ``mj_step1``, actuation + aerodynamics +
-  injection + recording + divergence checks, ``mj_step2`` -- on the path that
-  :meth:`mjflap.sim.Simulation.run` and ``mjflap fly`` take: the compiled
-  chunked loop (:meth:`~mjflap.sim.Simulation.advance`, MuJoCo's C API called
-  from numba), amortised over the block; free body from the hover keyframe, so
-  the moving-pivot strip path (:data:`mjflap.sim.STRIPS` strips) is timed;
-* ``aero_step_us``: the same through the per-step Python path
-  (:meth:`~mjflap.sim.Simulation.step`, what observers with ``on_step`` get);
-* ``aero_fixed_us`` / ``aero_fixed_step_us``: both with the body held
-  (still-air lumped path);
-* ``bare_c_us`` (reference only): ``mj_step`` in a compiled loop through the
-  C API, i.e. ``bare_us`` without the Python call.
+* ``bare_us``: the packaged hawkmoth with its plugins removed (same bodies,
+  joints, actuators and sensors; no aerodynamics, controls left at 0);
+* ``plugin_us``: the packaged hawkmoth as it is, its ``mjflap.wing`` plugins
+  (loads of both wings, 12 strips, in ``mj_passive``, plus their 42-value
+  sensors) and ``mjflap.kinematics`` (the 18 servo controls) inside the step;
+* ``plugin_fixed_us``: the same with the body held (still-air lumped forms);
+* ``simulation_us``: :meth:`mjflap.sim.Simulation.advance` on the free body,
+  whole chunks through ``mujoco.batch`` with every step recorded (state,
+  controls, loads) and checked -- what ``mjflap fly`` runs;
+* ``step_us``: :meth:`mjflap.sim.Simulation.step`, one ``mj_step`` from Python
+  per step with its record (what ``on_step`` observers get).
 
-``overhead_ratio = (aero_us - bare_us) / bare_us`` (the chunked path, the one
-``run()`` uses), ``overhead_ratio_step`` the same for the per-step path, the
-``_fixed`` ones for the held body (against the same free-model ``bare_us``).
-Each figure is the best of ``--repeat`` timed blocks of ``--steps`` steps (the
-minimum is the least disturbed by other processes).
+``overhead_ratio = (plugin_us - bare_us) / bare_us`` (the issue's figure:
+target <= 0.30, aim 0.2); ``overhead_ratio_fixed`` the same for the held body
+against the held bare model; ``overhead_ratio_simulation`` and
+``overhead_ratio_step`` the Simulation paths against ``bare_us``. Each figure
+is the best of ``--repeat`` blocks of ``--steps`` steps, the measurements
+interleaved in rounds so that machine load affects all alike.
 
-``actuation_apply_us``: one :meth:`mjflap.sim.Actuation.apply` from Python
-(the controls alone, as the per-step path with non-Fourier kinematics and the
-tracking tests call it; ~2 us measured, ``actuation_apply_ok`` says whether it
-is within the old test's loose 20 us bound).
-
-``--components`` adds ``kernel_ns``: the compiled kernel alone
-(:func:`mjflap.sim.kernel.step_kernel`, free body, one fixed state, called in a
-compiled loop), in total and split by switching parts off: ``actuation``
-(controls), ``strips`` (the strip loop of both wings), ``rest`` (checks,
-state reads, frame transforms, coefficients, injection, recording).
-
-``--quick`` runs the same measurements at a tiny size (a smoke test: seconds,
-numbers not meaningful). Nothing is written to disk.
+``--quick``: a tiny size (smoke test; numbers not meaningful). Nothing is
+written to disk.
 """
 
 from __future__ import annotations
@@ -49,189 +36,108 @@ import time
 
 import mujoco
 
-from mjflap.jit import njit
-from mjflap.sim.actuation import Actuation
-from mjflap.sim.kernel import I_ACTFAST, I_NSTRIP, step_kernel
-from mjflap.sim.libmujoco import call_void_pp, mujoco_function_address
+from mjflap.sim.configure import coefficient_model
+from mjflap.sim.model import DEFAULT_MODEL_PATH, HOVER_KEY
+from mjflap.sim.plugin import load_plugins
 from mjflap.sim.simulation import load_simulation
 
-#: the bound test_apply_is_fast used to assert (loose, for shared CI machines)
-APPLY_BOUND_US = 20.0
+
+def bare_model(fixed: bool) -> mujoco.MjModel:
+    """The packaged hawkmoth (or its held version) without mjflap's plugins."""
+    load_plugins()
+    spec = mujoco.MjSpec.from_file(str(DEFAULT_MODEL_PATH))
+    if fixed:
+        spec.delete(spec.joint("root"))
+        for key in spec.keys:
+            key.qpos, key.qvel = list(key.qpos)[7:], list(key.qvel)[6:]
+    for s in list(spec.sensors):
+        if s.type == mujoco.mjtSensor.mjSENS_PLUGIN:
+            spec.delete(s)
+    for b in spec.bodies:
+        b.plugin.active = False
+    for p in list(spec.plugins):
+        spec.delete(p)
+    model = spec.compile()
+    assert model.nplugin == 0
+    return model
 
 
-@njit()
-def _c_loop(fn, mptr, dptr, n):  # pragma: no cover - compiled
-    for _ in range(n):
-        call_void_pp(fn, mptr, dptr)
-
-
-@njit(_nrt=False)
-def _kernel_loop(n, buf, warn, ip, fp, ws, rec):  # pragma: no cover - compiled
-    s = 0
-    for i in range(n):
-        s += step_kernel(1e-7 * i, 0, buf, warn, ip, fp, ws, rec)
-    return s
-
-
-def kernel_components(steps: int, repeat: int, rounds: int = 3) -> dict[str, float]:
-    """Per-call time of the compiled kernel [ns], total and by part."""
-    sim = load_simulation()
-    sim.advance(100)
-    mujoco.mj_step1(sim.model, sim.data)
-    buf, warn, ip, fp, ws = sim.injector.kernel_args
-    rec = sim.recorded(0, 1)  # the kernel writes row 0 (k = 0) on every call
-
-    def timed(ipv) -> float:
-        args = (buf, warn, ipv, fp, ws, rec)
-        _kernel_loop(10, *args)
-        best = float("inf")
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            _kernel_loop(steps, *args)
-            best = min(best, (time.perf_counter() - t0) / steps)
-        return best * 1e9
-
-    no_act = ip.copy()
-    no_act[I_ACTFAST] = 0
-    bare = no_act.copy()
-    bare[I_NSTRIP] = 0
-    res = {k: [] for k in ("total", "no_act", "bare")}
-    for _ in range(rounds):
-        for k, v in (("total", ip.copy()), ("no_act", no_act), ("bare", bare)):
-            res[k].append(timed(v))
-    t, a, b = (min(res[k]) for k in ("total", "no_act", "bare"))
-    out = {"total": t, "actuation": t - a, "strips": a - b, "rest": b,
-           "strips_per_wing": int(ip[I_NSTRIP])}
-    sim.reset()
-    return out
-
-
-def best_of(fn, steps: int, repeat: int, setup=None) -> float:
-    """Minimum over ``repeat`` blocks of the mean time of one call [us];
-    ``setup`` runs, untimed, before each block."""
+def best_block(fn, repeat: int, steps: int, setup) -> float:
+    """Minimum over ``repeat`` blocks of the time per step [us]; ``setup``
+    runs untimed before each block."""
+    setup()
     fn()
     best = float("inf")
     for _ in range(repeat):
-        if setup is not None:
-            setup()
+        setup()
         t0 = time.perf_counter()
-        for _ in range(steps):
-            fn()
+        fn()
         best = min(best, (time.perf_counter() - t0) / steps)
     return best * 1e6
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--steps", type=int, default=20000)
-    ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--components", action="store_true",
-                    help="also time the compiled kernel by part (kernel_ns)")
+    ap.add_argument("--json", action="store_true", help="print the result as JSON")
+    ap.add_argument("--steps", type=int, default=20000, help="steps per timed block")
+    ap.add_argument("--repeat", type=int, default=7, help="timed blocks (best is kept)")
     ap.add_argument("--quick", action="store_true",
-                    help="tiny size (smoke test, numbers not meaningful); implies --components")
+                    help="tiny size (smoke test, numbers not meaningful)")
     args = ap.parse_args()
     rounds = 3
     if args.quick:
-        args.steps, args.repeat, args.components, rounds = 200, 1, True, 1
-
-    sim = load_simulation()
+        args.steps, args.repeat, rounds = 200, 1, 1
+    n = args.steps
+    sim = load_simulation()  # also writes the kinematics into its model
     held = load_simulation(fixed_body=True)
-    model, data = sim.model, mujoco.MjData(sim.model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
+    cases = {"bare_us": bare_model(False), "plugin_us": sim.model,
+             "bare_fixed_us": bare_model(True), "plugin_fixed_us": held.model}
+    datas = {k: mujoco.MjData(m) for k, m in cases.items()}
+    assert coefficient_model().nplugin == 3
 
-    def bare() -> None:
-        mujoco.mj_step(model, data)
+    def raw(key):
+        m, d = cases[key], datas[key]
+        return (lambda: mujoco.mj_step(m, d, nstep=n),
+                lambda: mujoco.mj_resetDataKeyframe(m, d, m.key(HOVER_KEY).id))
 
-    def restart(s):
-        def setup() -> None:  # bounded trajectory buffer, room for the block
-            s.reset()
-            s.reserve(args.steps + 2)
-        return setup
+    def per_step() -> None:
+        for _ in range(n):
+            sim.step()
 
-    def aero_step() -> None:
-        sim.step()
+    def restart() -> None:
+        sim.reset()
+        sim.reserve(n + 2)
 
-    def aero_fixed_step() -> None:
-        held.step()
-
-    for s in (sim, held):
-        if s.fast_path():
-            raise SystemExit(f"the chunked path is not available: {s.fast_path()}")
-
-    def chunked(s, steps):
-        def block():  # one call advances the whole block (timed per step below)
-            s.advance(steps)
-        return block
-
-    step_c = mujoco_function_address("mj_step")
-
-    def bare_c_block() -> None:
-        _c_loop(step_c, model._address, data._address, args.steps)
-
-    def best_block(fn, setup=None) -> float:
-        if setup is not None:
-            setup()
-        fn()
-        best = float("inf")
-        for _ in range(args.repeat):
-            if setup is not None:
-                setup()
-            t0 = time.perf_counter()
-            fn()
-            best = min(best, (time.perf_counter() - t0) / args.steps)
-        return best * 1e6
-
-    act = Actuation(model, sim.kinematics)
-    act_data = mujoco.MjData(model)
-
-    def apply() -> None:
-        act.apply(act_data)
-
-    # interleave the measurements so that machine load affects all alike
-    res = {k: [] for k in ("bare_us", "aero_us", "aero_step_us", "aero_fixed_us",
-                           "aero_fixed_step_us", "bare_c_us", "actuation_apply_us")}
+    res = {k: [] for k in (*cases, "simulation_us", "step_us")}
     for _ in range(rounds):
-        res["bare_us"].append(best_of(bare, args.steps, args.repeat))
-        res["aero_us"].append(best_block(chunked(sim, args.steps), restart(sim)))
-        res["aero_step_us"].append(best_of(aero_step, args.steps, args.repeat, restart(sim)))
-        res["aero_fixed_us"].append(best_block(chunked(held, args.steps), restart(held)))
-        res["aero_fixed_step_us"].append(best_of(aero_fixed_step, args.steps, args.repeat,
-                                                 restart(held)))
-        res["bare_c_us"].append(best_block(bare_c_block))
-        res["actuation_apply_us"].append(best_of(apply, args.steps, args.repeat))
+        for key in cases:
+            fn, setup = raw(key)
+            res[key].append(best_block(fn, args.repeat, n, setup))
+        res["simulation_us"].append(best_block(lambda: sim.advance(n), args.repeat, n,
+                                               restart))
+        res["step_us"].append(best_block(per_step, args.repeat, n, restart))
     out = {k: min(v) for k, v in res.items()}
-    b = out["bare_us"]
-    out["overhead_ratio"] = (out["aero_us"] - b) / b
-    out["overhead_ratio_step"] = (out["aero_step_us"] - b) / b
-    out["overhead_ratio_fixed"] = (out["aero_fixed_us"] - b) / b
-    out["overhead_ratio_fixed_step"] = (out["aero_fixed_step_us"] - b) / b
-    out["overhead_ratio_vs_bare_c"] = (out["aero_us"] - out["bare_c_us"]) / out["bare_c_us"]
-    out["path"] = "overhead_ratio: chunked compiled path (Simulation.run / mjflap fly)"
+    b, bf = out["bare_us"], out["bare_fixed_us"]
+    out["overhead_ratio"] = (out["plugin_us"] - b) / b
+    out["overhead_ratio_fixed"] = (out["plugin_fixed_us"] - bf) / bf
+    out["overhead_ratio_simulation"] = (out["simulation_us"] - b) / b
+    out["overhead_ratio_step"] = (out["step_us"] - b) / b
+    out["path"] = "overhead_ratio: mj_step(m, d, nstep=N), plugin model vs the same without"
     out["mujoco_version"] = mujoco.__version__
-    out["timestep_s"] = float(model.opt.timestep)
-    out["actuation_apply_ok"] = out["actuation_apply_us"] < APPLY_BOUND_US
+    out["timestep_s"] = float(sim.model.opt.timestep)
     out["quick"] = bool(args.quick)
-    if args.components:
-        out["kernel_ns"] = kernel_components(5 * args.steps, args.repeat, rounds)
     if args.json:
         print(json.dumps(out, indent=1))
     else:
-        print(f"bare mj_step (Python call)     {out['bare_us']:7.2f} us")
-        print(f"bare mj_step (compiled loop)   {out['bare_c_us']:7.2f} us")
-        for name, key, r in (("free, chunked (run)", "aero_us", "overhead_ratio"),
-                             ("free, per-step step()", "aero_step_us", "overhead_ratio_step"),
-                             ("held, chunked (run)", "aero_fixed_us", "overhead_ratio_fixed"),
-                             ("held, per-step step()", "aero_fixed_step_us",
-                              "overhead_ratio_fixed_step")):
-            print(f"full step, {name:22s} {out[key]:7.2f} us  overhead {out[r]:.2f}")
-        print(f"Actuation.apply (Python call)  {out['actuation_apply_us']:7.2f} us  "
-              f"({'within' if out['actuation_apply_ok'] else 'OVER'} the {APPLY_BOUND_US:g} us "
-              "bound)")
-        if args.components:
-            k = out["kernel_ns"]
-            print("kernel alone (free body) " + ", ".join(
-                f"{n} {k[n]:.0f} ns" for n in ("total", "actuation", "strips", "rest")))
+        print(f"bare mj_step (nstep loop)          {b:7.3f} us")
+        print(f"with the plugins                   {out['plugin_us']:7.3f} us  overhead "
+              f"{out['overhead_ratio']:.3f}")
+        print(f"held body: bare / with plugins     {bf:7.3f} / {out['plugin_fixed_us']:.3f} us  "
+              f"overhead {out['overhead_ratio_fixed']:.3f}")
+        print(f"Simulation.advance (recorded)      {out['simulation_us']:7.3f} us  overhead "
+              f"{out['overhead_ratio_simulation']:.3f}")
+        print(f"Simulation.step (Python per step)  {out['step_us']:7.3f} us  overhead "
+              f"{out['overhead_ratio_step']:.3f}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,8 @@
-"""Prescribed-kinematics tracking through actuator forces (no qpos writes)."""
+"""Prescribed-kinematics tracking through actuator forces (no qpos writes).
+
+The controls of :class:`Actuation` alone, on the model without mjflap's
+plugins (no aerodynamics, and no kinematics plugin overwriting the controls
+inside mj_step): ``_bare`` models."""
 
 from __future__ import annotations
 
@@ -21,10 +25,14 @@ from mjflap.sim.actuation import (
 from mjflap.sim.morphology import hawkmoth_morphology
 
 
+def _bare(free: bool = True) -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(M.build_xml(hawkmoth_morphology(), free=free,
+                                                      plugins=False))
+
+
 def track(kin: WingKinematics, *, free: bool, disturb: bool, wingbeats: int = 4):
     """RMS tracking error per joint [deg] over wingbeats 2..wingbeats."""
-    morph = hawkmoth_morphology()
-    model = mujoco.MjModel.from_xml_string(M.build_xml(morph, free=free))
+    model = _bare(free)
     act = Actuation(model, kin)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
@@ -65,7 +73,7 @@ def test_tracking_within_0p1_deg(name, free, disturb):
 
 def test_wing_reaction_moves_free_body():
     """Asymmetric flapping (left wing still) must rotate the free body."""
-    model = M.load_model()
+    model = _bare()
     kin = preset("hawkmoth-hover")
     still = WingKinematics(frequency=kin.frequency, stroke_plane_angle=kin.stroke_plane_angle,
                            positional=type(kin.positional)(a0=0.0),
@@ -82,7 +90,7 @@ def test_wing_reaction_moves_free_body():
 
 
 def test_left_defaults_to_mirror_and_targets_match_kinematics():
-    model = M.load_model()
+    model = _bare()
     kin = preset("hawkmoth-hover")
     act = Actuation(model, kin)
     t = np.linspace(0, 2 * kin.period, 37)
@@ -96,7 +104,7 @@ def test_left_defaults_to_mirror_and_targets_match_kinematics():
 
 
 def test_apply_writes_ctrl_layout():
-    model = M.load_model()
+    model = _bare()
     act = Actuation(model, preset("table2"))
     data = mujoco.MjData(model)
     act.apply(data, 0.013)
@@ -109,7 +117,7 @@ def test_apply_writes_ctrl_layout():
 
 def test_feedforward_equals_inverse_dynamics():
     """On the reference with the body held, ff torque == mj_inverse."""
-    model = mujoco.MjModel.from_xml_string(M.build_xml(hawkmoth_morphology(), free=False))
+    model = _bare(False)
     kin = preset("hawkmoth-hover")
     act = Actuation(model, kin)
     data = mujoco.MjData(model)
@@ -126,7 +134,7 @@ def test_feedforward_equals_inverse_dynamics():
 
 
 def test_spline_kinematics_slow_path():
-    model = M.load_model()
+    model = _bare()
     kin = preset("hawkmoth-hover")
     tau = np.arange(64) / 64
     st = kin.evaluate(tau / kin.frequency)
@@ -143,7 +151,7 @@ def test_spline_kinematics_slow_path():
 
 
 def test_bad_arguments():
-    model = M.load_model()
+    model = _bare()
     with pytest.raises(InputError, match="kinematics_right"):
         Actuation(model, "table2")
 
@@ -153,7 +161,7 @@ def test_truncated_feedforward_still_equals_inverse_dynamics(name, harmonics):
     """The feedforward keeps the fewest harmonics within FEEDFORWARD_TOLERANCE of
     its samples (fewer than the 32 of the full series: less work per step); judged
     against mj_inverse off the fit samples, densely over a wingbeat."""
-    model = mujoco.MjModel.from_xml_string(M.build_xml(hawkmoth_morphology(), free=False))
+    model = _bare(False)
     kin = preset(name)
     act = Actuation(model, kin)
     assert act.feedforward_harmonics == harmonics < FEEDFORWARD_HARMONICS
@@ -185,7 +193,7 @@ def test_feedforward_harmonics_selection():
 
 
 def test_mirror_sides_evaluated_once_equal_both_sides_evaluated():
-    model = M.load_model()
+    model = _bare()
     kin = preset("hawkmoth-hover")
     act = Actuation(model, kin)
     assert act.same_sides

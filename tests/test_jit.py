@@ -75,17 +75,20 @@ def test_editing_an_inlined_helper_invalidates_the_kernel(tmp_path):
 
 
 def test_editing_the_regressors_reaches_the_compiled_loads(tmp_path):
-    """The real kernels: scale one added-mass regressor of the shared code in
-    mjflap/core/regressors.py and see the loads of MuJoCo's per-step kernel
-    (another file, which inlines it) change. Before mjflap.jit, the cached step
-    kernel kept the old physics (3 of 4 kernel-vs-reference tests failed)."""
+    """The real kernels: scale one added-mass regressor of the still-air code in
+    mjflap/core/regressors.py (inlined into the compiled load kernels) and see
+    the tethered loads of the core change. (MuJoCo's per-step loads are the
+    mjflap.wing engine plugin, C code held to the numpy reference by
+    tests/test_sim.py; before mjflap.jit, a cached kernel that inlined this
+    code from another file kept the old physics.)"""
     root = _copy(tmp_path)
     code = ('import json, numpy as np\n'
-            'from mjflap.sim import simulation\n'
-            'sim = simulation.load_simulation(fixed_body=True)\n'
-            'for _ in range(40):\n'
-            '    sim.step()\n'
-            'v = float(np.abs(sim.injector.out).sum())\n'
+            'from mjflap.core import aero, coefficients\n'
+            'from mjflap.core.kinematics import preset\n'
+            'from mjflap.core.wing import hawkmoth_planform\n'
+            'cs = coefficients.bem(hawkmoth_planform(), 1.225)\n'
+            '_, res = aero.tethered(cs, preset("hawkmoth-hover"), samples=64)\n'
+            'v = float(np.abs(res.force_terms).sum())\n'
             'print(json.dumps({"value": v, "hits": 0, "misses": 0}))\n')
     before = _run(root, code)["value"]
     reg = root / "mjflap" / "core" / "regressors.py"

@@ -42,7 +42,6 @@ iterations; tolerances :data:`TOLERANCES`.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -64,7 +63,7 @@ from mjflap.flight.body_state import (
     wing_length,
 )
 from mjflap.flight.trim import TrimResult, trim
-from mjflap.sim.configure import coefficient_model
+from mjflap.sim.configure import coefficient_model, with_timestep
 from mjflap.sim.model import HOVER_KEY
 from mjflap.sim.morphology import Morphology
 from mjflap.sim.simulation import Simulation
@@ -163,8 +162,7 @@ class _Shooter:
         key = (float(frequency), float(mean_stroke))
         if cache and record_every is None and key in self._cache:
             return self._cache[key]
-        model = copy.copy(self.model)
-        model.opt.timestep = 1.0 / (frequency * self.steps)
+        model = with_timestep(self.model, 1.0 / (frequency * self.steps))
         kin = hover_kinematics(self.parameters(frequency, mean_stroke))
         sim = Simulation(model, kin, self.coeffs, record_every=record_every or self.steps)
         if cache and record_every is None:

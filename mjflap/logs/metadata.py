@@ -26,6 +26,7 @@ import numpy as np
 from mjflap._version import __version__
 from mjflap.core.kinematics import FourierSeries, PeriodicSpline, WingKinematics
 from mjflap.errors import InputError
+from mjflap.sim.plugin import load_plugins
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "MODEL_RTOL", "FlightMetadata",
            "check_model_attachments", "compare_models", "kinematics_from_dict",
@@ -205,6 +206,7 @@ def model_from_binary(data: bytes) -> mujoco.MjModel:
     """
     import tempfile
 
+    load_plugins()  # a model with mjflap's plugins needs them registered (else MuJoCo crashes)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "model.mjb")
         Path(path).write_bytes(data)
@@ -492,6 +494,7 @@ def logged_model(md: FlightMetadata) -> mujoco.MjModel:
     InputError
         Neither the binary nor the XML can be loaded.
     """
+    load_plugins()  # the models name mjflap's plugins
     if md.model_mjb:
         try:
             return model_from_binary(md.model_mjb)
@@ -586,6 +589,7 @@ def check_model_attachments(attachments: dict[str, bytes]) -> dict[str, str]:
         or what is wrong, in words: it does not compile, it is not UTF-8, it
         describes another model (the first differences), or it is missing.
     """
+    load_plugins()  # the models name mjflap's plugins
     xml, mjb = attachments.get("model.xml"), attachments.get("model.mjb")
     if xml is None:
         return {"model.xml": "model.xml is missing"} if mjb is None else {}

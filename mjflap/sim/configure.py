@@ -11,6 +11,7 @@ carries a given set (:class:`mjflap.sim.Simulation` refuses one that does not).
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import mujoco
@@ -28,7 +29,8 @@ from mjflap.sim.model import (
     WING_PLUGINS,
 )
 
-__all__ = ["check_coefficients", "coefficient_model", "configure_wings", "held_model"]
+__all__ = ["check_coefficients", "coefficient_model", "configure_wings", "held_model",
+           "model_xml", "with_timestep"]
 
 
 def _held_spec(spec: mujoco.MjSpec) -> mujoco.MjSpec:
@@ -167,10 +169,76 @@ def coefficient_model(model_path: str | Path | None = None,
                 p = spec.plugin(WING_PLUGINS[side])
                 if p is not None:
                     p.config = {**dict(p.config), "still": "1"}
-        return spec.compile()
+        model = spec.compile()
+        _remember(model, spec.to_xml())
+        return model
     except ValueError as exc:
         raise InputError(f"load_simulation: MuJoCo could not load "
                          f"{str(model_path or DEFAULT_MODEL_PATH)!r}: {exc}") from exc
+
+
+#: the MJCF text of recently compiled or derived models (kept with the model, so
+#: that an id is never reused while it is here), for flight logs' model.xml:
+#: MuJoCo's mj_saveLastXML knows only the last model parsed from XML
+_XML: list[tuple[mujoco.MjModel, str]] = []
+
+
+def _remember(model: mujoco.MjModel, xml: str) -> None:
+    _XML.append((model, xml))
+    del _XML[:-64]
+
+
+def model_xml(model: mujoco.MjModel) -> str:
+    """The MJCF text of a model made by :func:`coefficient_model` or :func:`with_timestep`.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model (compared by identity).
+
+    Returns
+    -------
+    str
+        Its XML (exact plugin configs, MuJoCo's number format elsewhere; the
+        kinematics numeric as the model holds it now, at full precision: it is
+        written at run time, :func:`mjflap.sim.plugin.set_kinematics`), ""
+        for a model made otherwise.
+    """
+    xml = next((x for m, x in reversed(_XML) if m is model), "")
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, plugin.KINEMATICS_NUMERIC)
+    if not xml or nid < 0:
+        return xml
+    a, n = int(model.numeric_adr[nid]), int(model.numeric_size[nid])
+    data = " ".join(repr(float(v)) for v in model.numeric_data[a:a + n])
+    pattern = re.compile(rf'(<numeric name="{plugin.KINEMATICS_NUMERIC}"[^>]*?) data="[^"]*"')
+    return pattern.sub(lambda mt: f'{mt.group(1)} data="{data}"', xml, count=1)
+
+
+def with_timestep(model: mujoco.MjModel, timestep: float) -> mujoco.MjModel:
+    """A copy of ``model`` with another timestep (its XML follows, :func:`model_xml`).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model.
+    timestep : float
+        The copy's ``opt.timestep`` [s].
+
+    Returns
+    -------
+    mujoco.MjModel
+        The copy.
+    """
+    import copy
+
+    out = copy.copy(model)
+    out.opt.timestep = float(timestep)
+    xml = model_xml(model)
+    if xml:
+        spec = mujoco.MjSpec.from_string(xml)
+        spec.option.timestep = float(timestep)
+        _remember(out, spec.to_xml())
+    return out
 
 
 def held_model(model_path: str | Path | None = None) -> mujoco.MjModel:

@@ -1,16 +1,14 @@
 """MuJoCo simulation of an mjflap insect: MuJoCo's own loop, the wings' physics in plugins.
 
 The quasi-steady wing loads (eq 2.3-2.14 of Nakata, Liu & Bomphrey 2015) and
-the prescribed-kinematics servo controls are MuJoCo engine plugins
-(``mjflap.wing``, ``mjflap.kinematics``, :mod:`mjflap.plugin`), so a step of
-the insect is a plain ``mj_step``: the plugins compute the loads from the
-state at t_k in ``mj_passive`` (world-frame wrench of each wing applied
-through ``mj_applyFT``) and report them as sensors; MuJoCo integrates.
-:class:`Simulation` adds what a flight needs around that: the plugins
-configured from a :class:`~mjflap.core.kinematics.WingKinematics` and a
+the servo controls are MuJoCo engine plugins (``mjflap.wing``,
+``mjflap.kinematics``, :mod:`mjflap.sim.plugin`): a step of the insect is a
+plain ``mj_step``, the loads computed from the state at t_k in ``mj_passive``
+and reported as sensors. :class:`Simulation` adds what a flight needs: the
+plugins fed a :class:`~mjflap.core.kinematics.WingKinematics` and a
 :class:`~mjflap.core.coefficients.CoefficientSet`, a record of every step
 (:mod:`mjflap.sim.trajectory`), state setting with the lagged accelerations
-of the added-mass terms, observers, and divergence checks.
+of the added-mass terms, observers and divergence checks.
 
 Stepping: :meth:`Simulation.run` / :meth:`Simulation.advance` step by whole
 chunks in MuJoCo's compiled loop (:class:`mjflap.sim.stepping.ChunkStepper`,
@@ -56,9 +54,9 @@ from mjflap.core.kinematics import WingKinematics
 from mjflap.errors import InputError, SimulationError
 from mjflap.sim import plugin
 from mjflap.sim.actuation import Actuation
-from mjflap.sim.configure import check_coefficients, coefficient_model, held_model
+from mjflap.sim.configure import check_coefficients, coefficient_model, held_model, model_xml
 from mjflap.sim.model import HOVER_KEY, ROOT_JOINT, THORAX, air_properties, check_model
-from mjflap.sim.stepping import ChunkStepper, WingPlugins, warning_name
+from mjflap.sim.stepping import ChunkStepper, WingPlugins, fill_rows, warning_name
 from mjflap.sim.trajectory import (
     N_OUT,
     O_FORCE,
@@ -130,8 +128,7 @@ class Simulation:
         before rows are overwritten each observer's ``release_rows(sim)`` is
         called (if it has one), so memory does not grow with the flight.
     chunked : bool
-        :meth:`advance` steps whole chunks in MuJoCo's loop (default); False:
-        one :meth:`step` at a time.
+        :meth:`advance` steps chunks in MuJoCo's loop (default), else :meth:`step`.
     """
 
     def __init__(self, model: mujoco.MjModel, kinematics: WingKinematics,
@@ -184,6 +181,7 @@ class Simulation:
         self._key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY)
         self._thorax = model.body(THORAX).id
         self._keep = True
+        self._scratch = np.zeros(self._ncol)
         self.set_kinematics(kinematics, kinematics_left)
         self.reset()
 
@@ -231,6 +229,12 @@ class Simulation:
             self._rebase()
             self._rec = self._rec[:WINDOW_ROWS].copy()
             self._cap = self._base + self._rec.shape[0] * self._record_every
+
+    @property
+    def model_xml(self) -> str | None:
+        """MJCF text of :attr:`model` when mjflap compiled it (a flight log's
+        ``model.xml``; :func:`mjflap.sim.configure.model_xml`), else None."""
+        return model_xml(self.model) or None
 
     @property
     def lagged_qacc(self) -> np.ndarray:
@@ -497,7 +501,7 @@ class Simulation:
     def _step_once(self, k: int) -> None:
         """Step k through the bindings, its row recorded (k == step_count)."""
         m, d, e = self.model, self.data, self._record_every
-        row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch_row()
+        row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch
         lay = self.layout
         row[0] = d.time
         row[lay["qpos"]] = d.qpos
@@ -522,15 +526,9 @@ class Simulation:
         row[lay["act"]] = d.act
         self.step_count = k + 1
 
-    def _scratch_row(self) -> np.ndarray:
-        """A row for a step that is not kept (record_every > 1)."""
-        if getattr(self, "_scratch", None) is None:
-            self._scratch = np.zeros(self._ncol)
-        return self._scratch
-
     def _notify(self, k: int) -> None:
         e = self._record_every
-        row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch_row()
+        row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch
         lay = self.layout
         loads = row[lay["loads"]].reshape(2, N_OUT)
         kept = k % e == 0
@@ -661,7 +659,7 @@ class Simulation:
     def _chunk(self, k0: int, n: int) -> None:
         """Steps k0..k0+n-1 in MuJoCo's loop, recorded; on a failure, stepped
         again one at a time to find the step (observers get the rows before it)."""
-        m, d, e = self.model, self.data, self._record_every
+        d, e = self.data, self._record_every
         start = np.concatenate([[d.time], d.qpos, d.qvel])
         got = self.stepper.rollout(n)
         if got is None:
@@ -675,25 +673,13 @@ class Simulation:
                 raise
             return
         state, ctrl, sens = got
-        ns = 1 + m.nq + m.nv
         ks = np.arange(-(-k0 // e) * e, k0 + n, e)  # the kept steps of the chunk
         if ks.size:
-            j = ks - k0
             rows = self._rec[(ks[0] - self._base) // e:(ks[-1] - self._base) // e + 1]
-            lay = self.layout
-            if j[0] == 0:
-                rows[0, :ns] = start
-                rows[1:, :ns] = state[j[1:] - 1, :ns]
-            else:
-                rows[:, :ns] = state[j - 1, :ns]
-            ids = self.actuation.actuator_ids
-            c = ctrl[j]
-            rows[:, lay["target"]] = c[:, ids[0]]
-            rows[:, lay["target_rate"]] = c[:, ids[1]]
-            rows[:, lay["loads"]] = sens[j][:, self.wings.load_columns]
-            rows[:, lay["ctrl"]] = c
-            rows[:, lay["act"]] = state[j, ns:ns + m.na]
+            fill_rows(rows, ks - k0, start, state, ctrl, sens, self.layout,
+                      self.actuation.actuator_ids, self.wings.load_columns)
         self.step_count = k0 + n
+
     # ---- results ------------------------------------------------------------
     def recorded(self, start: int, stop: int) -> np.ndarray:
         """Raw recorded rows of a range of steps.

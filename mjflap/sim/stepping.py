@@ -29,7 +29,8 @@ from mujoco import batch as mjbatch
 
 from mjflap.sim import plugin
 
-__all__ = ["FULL_STATE", "INTEGRATION_STATE", "ChunkStepper", "WingPlugins", "warning_name"]
+__all__ = ["FULL_STATE", "INTEGRATION_STATE", "ChunkStepper", "WingPlugins", "fill_rows",
+           "warning_name"]
 
 #: what is recorded after each step: time, qpos, qvel, act, history, plugin state
 FULL_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -134,6 +135,49 @@ class ChunkStepper:
         b.get_data(0, d)
         self.failure = ""
         return state, ctrl, sens
+
+
+def fill_rows(rows: np.ndarray, j: np.ndarray, start: np.ndarray, state: np.ndarray,
+              ctrl: np.ndarray, sens: np.ndarray, layout: dict[str, slice],
+              actuator_ids: np.ndarray, load_columns: np.ndarray) -> None:
+    """Trajectory rows of the kept steps of a chunk from :meth:`ChunkStepper.rollout`.
+
+    Row i is step j[i] of the chunk: time, qpos, qvel at its start (``start``
+    for step 0, else the state recorded after the step before), the hinge
+    references (the position and velocity servos' controls), the wings' loads
+    (sensors), the controls applied and act after the step (columns
+    ``layout`` of :attr:`mjflap.sim.Simulation.layout`).
+
+    Parameters
+    ----------
+    rows : ndarray, shape (len(j), columns)
+        Written in place.
+    j : ndarray of int
+        The chunk's steps to write (increasing).
+    start : ndarray, shape (1 + nq + nv,)
+        Time, qpos, qvel before the chunk.
+    state, ctrl, sens : ndarray
+        :meth:`ChunkStepper.rollout`'s records.
+    layout : dict of str to slice
+        The row's columns.
+    actuator_ids : ndarray, shape (3, 6)
+        Position, velocity and feedforward actuators of the six hinges.
+    load_columns : ndarray of int, shape (84,)
+        Sensor columns of both wings' loads (:attr:`WingPlugins.load_columns`).
+    """
+    ns = start.shape[0]
+    if j[0] == 0:
+        rows[0, :ns] = start
+        rows[1:, :ns] = state[j[1:] - 1, :ns]
+    else:
+        rows[:, :ns] = state[j - 1, :ns]
+    c = ctrl[j]
+    rows[:, layout["target"]] = c[:, actuator_ids[0]]
+    rows[:, layout["target_rate"]] = c[:, actuator_ids[1]]
+    rows[:, layout["loads"]] = sens[j][:, load_columns]
+    rows[:, layout["ctrl"]] = c
+    act = layout["act"]
+    rows[:, act] = state[j, ns:ns + act.stop - act.start]
 
 
 class WingPlugins:
