@@ -70,6 +70,8 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "subsample": "mjflap.cases",
     # MuJoCo layer
     "load_model": "mjflap.sim",
+    "plugin_library": "mjflap.sim",
+    "attach": "mjflap.sim",
     "Morphology": "mjflap.sim",
     "hawkmoth_morphology": "mjflap.sim",
     "Simulation": "mjflap.sim",

@@ -1,5 +1,8 @@
 """Regenerate models/hawkmoth.xml from mjflap.sim.morphology.hawkmoth_morphology().
 
+The model declares mjflap's plugins (mjflap.sim.attach.packaged_xml: wing loads
+and the hover kinematics with their feedforward), so it flaps under plain mj_step.
+
 The top-level ``models/`` folder (Menagerie style) is the source of truth; the
 package ships a byte-equal mirror in ``mjflap/models/`` (written here too,
 checked by tests/test_model.py) so that an installed wheel uses the same file.
@@ -22,7 +25,8 @@ from pathlib import Path
 
 import mujoco
 
-from mjflap.sim.model import PACKAGED_MODELS, build_xml, check_model
+from mjflap.sim.attach import packaged_xml
+from mjflap.sim.model import PACKAGED_MODELS, check_model
 from mjflap.sim.morphology import bumblebee_morphology, hawkmoth_morphology
 
 REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -61,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--quick writes nothing; drop --bumblebee")
         args.check = True
 
-    xml = build_xml(hawkmoth_morphology())
+    xml = packaged_xml(hawkmoth_morphology())
     check_model(mujoco.MjModel.from_xml_string(xml))
     if args.check:
         current = args.output.read_text() if args.output.is_file() else ""
@@ -78,10 +82,10 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         print(f"{PACKAGED_MODELS} {'matches' if args.check else 'mirrors'} {REPO_MODELS}")
     if args.quick:
-        check_model(mujoco.MjModel.from_xml_string(build_xml(bumblebee_morphology())))
+        check_model(mujoco.MjModel.from_xml_string(packaged_xml(bumblebee_morphology())))
         print("bumblebee builds and checks (not written)")
     if args.bumblebee is not None:
-        bee = build_xml(bumblebee_morphology())
+        bee = packaged_xml(bumblebee_morphology())
         check_model(mujoco.MjModel.from_xml_string(bee))
         args.bumblebee.parent.mkdir(parents=True, exist_ok=True)
         args.bumblebee.write_text(bee)

@@ -47,7 +47,9 @@ def test_mujoco_fluid_model_is_off_and_air_stored(model):
 
 
 def test_committed_xml_is_generator_output(morph):
-    assert (MODELS / "hawkmoth.xml").read_text() == M.build_xml(morph)
+    from mjflap.sim.attach import packaged_xml
+
+    assert (MODELS / "hawkmoth.xml").read_text() == packaged_xml(morph)
 
 
 def test_scene_loads():
@@ -57,7 +59,7 @@ def test_scene_loads():
 
 
 def test_check_model_lists_exactly_what_is_missing(morph):
-    spec = M.build_spec(morph)
+    spec = M.build_spec(morph, plugins=False)  # the plugins need the names deleted here
     spec.delete(spec.joint("pitch_left"))
     spec.delete(spec.site("pivot_right"))
     spec.delete(spec.actuator("pitch_left"))
@@ -180,8 +182,10 @@ def test_wing_inertia_matches_planform_integrals(morph, graded):
     np.testing.assert_allclose(ip, full, rtol=1e-4, atol=1e-14)
 
 
-def test_random_controls_no_warnings(model):
-    """Menagerie practice: pseudo-random controls, no data.warning."""
+def test_random_controls_no_warnings(morph):
+    """Menagerie practice: pseudo-random controls, no data.warning (the model
+    without mjflap's plugins: the kinematics plugin would overwrite them)."""
+    model = mujoco.MjModel.from_xml_string(M.build_xml(morph, plugins=False))
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     rng = np.random.default_rng(0)

@@ -51,6 +51,14 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "load_model": "mjflap.sim.model",
     # actuation
     "Actuation": "mjflap.sim.actuation",
+    # engine plugins (mjflap/plugin) and attaching wings to any model
+    "plugin_library": "mjflap.sim.plugin",
+    "load_plugins": "mjflap.sim.plugin",
+    "set_kinematics": "mjflap.sim.plugin",
+    "set_wind": "mjflap.sim.plugin",
+    "wing_sensors": "mjflap.sim.plugin",
+    "attach": "mjflap.sim.attach",
+    "WingMount": "mjflap.sim.attach",
     # injection
     "AeroInjector": "mjflap.sim.injection",
     "STRIPS": "mjflap.sim.injection",

@@ -53,13 +53,14 @@ Frames and the eq 2.1 relation (Nakata, Liu & Bomphrey 2015):
   left wing frame has x chordwise to the leading edge and z along the span as
   on the right, and its normal y flipped so the frame stays right-handed.
 
-Aerodynamic loads are NOT produced by MuJoCo: ``<option density="0"
-viscosity="0">`` turns MuJoCo's own fluid model off so that it cannot act on the
-wings (its inertia-box model would act on every body otherwise); the air
-properties used by mjflap are stored as ``<custom><numeric>`` ``air_density``
-and ``air_viscosity`` (read them with :func:`air_properties`) and mjflap adds the
-wing loads through ``data.xfrc_applied`` (applied at the body's centre of mass,
-``data.xipos``, not at the pivot).
+Aerodynamic loads are NOT produced by MuJoCo's fluid model: ``<option
+density="0" viscosity="0">`` turns it off so that it cannot act on the wings
+(its inertia-box model would act on every body otherwise); the air properties
+used by mjflap are stored as ``<custom><numeric>`` ``air_density`` and
+``air_viscosity`` (:func:`air_properties`). mjflap's engine plugins
+(:mod:`mjflap.sim.plugin`) add the wing loads (``mjflap.wing`` instances
+``aero_right``/``aero_left``, each with a 42-value sensor) and set the 18
+servo controls (``mjflap.kinematics``), so the model flies under ``mj_step``.
 
 Units: SI throughout, angles in radians.
 """
@@ -76,9 +77,11 @@ import numpy as np
 
 from mjflap.constants import AIR_DENSITY, AIR_VISCOSITY, GRAVITY
 from mjflap.core.aero import PAPER_MIRROR
+from mjflap.core.coefficients import CoefficientSet, bem
 from mjflap.core.kinematics import rot_x, rot_y
 from mjflap.core.wing import Planform, hawkmoth_planform
 from mjflap.errors import InputError
+from mjflap.sim import plugin
 from mjflap.sim.morphology import (
     M_MAP,
     BodyGeometry,
@@ -93,6 +96,7 @@ __all__ = ["AIR_DENSITY_NUMERIC", "AIR_VISCOSITY_NUMERIC", "BODY_AXIS_SITE",
            "JOINT_AXES", "JOINT_KINDS", "MIRROR", "MODEL_TOLERANCE", "PACKAGED_MODELS",
            "PIVOT_SITES", "POSITION_ACTUATORS", "P_WING", "ROOT_JOINT", "SENSORS", "SIDES",
            "STROKE_PLANE_BODIES", "THORAX", "VELOCITY_ACTUATORS", "WING_BODIES", "WING_JOINTS",
+           "WING_PLUGINS",
            "air_properties", "build_spec", "build_xml", "check_model", "expected_names",
            "geometry_from_model", "hover_wing_rotation", "load_model", "missing_names",
            "stroke_plane_rotation", "wing_rest_rotation"]
@@ -114,6 +118,8 @@ POSITION_ACTUATORS = WING_JOINTS
 VELOCITY_ACTUATORS = tuple(f"{j}_vel" for j in WING_JOINTS)
 FEEDFORWARD_ACTUATORS = tuple(f"{j}_ff" for j in WING_JOINTS)
 PIVOT_SITES = {side: f"pivot_{side}" for side in SIDES}
+#: ``mjflap.wing`` instances (and their load sensors), one per wing body
+WING_PLUGINS = {side: f"aero_{side}" for side in SIDES}
 IMU_SITE = "imu"
 BODY_AXIS_SITE = "body_axis"
 SENSORS = ("body_gyro", "body_accelerometer", "body_quat", "body_pos")
@@ -388,23 +394,33 @@ def _add_hover_key(spec: mujoco.MjSpec, morph: Morphology, free: bool) -> None:
                  ctrl=q + qd + [0.0] * len(WING_JOINTS))
 
 
-def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
+def build_spec(morph: Morphology, *, free: bool = True, plugins: bool = True,
+               coeffs: CoefficientSet | None = None, series: np.ndarray | None = None,
+               same_sides: bool = True) -> mujoco.MjSpec:
     """The insect as a :class:`mujoco.MjSpec` (kinematic tree and frames: module doc).
 
-    Options (implicit-fast integrator, gravity -9.81 m/s^2 along z, MuJoCo's
-    fluid model off, air density and viscosity as custom numerics), default
-    classes by role, the thorax with its ellipsoid inertia, the two stroke-plane
-    and wing bodies (eq 2.1 frames, wing inertia of a thin plate), position,
-    velocity and feedforward actuators per hinge, body sensors and the
-    ``hover`` keyframe.
+    Options (implicitfast, gravity -z, MuJoCo's fluid model off, air as custom
+    numerics), default classes by role, thorax, stroke-plane and wing bodies
+    (eq 2.1 frames), three actuators per hinge, body sensors, the ``hover``
+    keyframe and mjflap's plugins (:mod:`mjflap.sim.plugin`).
 
     Parameters
     ----------
     morph : Morphology
         The insect (SI units, radians).
     free : bool, default True
-        False welds the thorax to the world at its hover pose (no root joint),
-        for tethered tests.
+        False welds the thorax to the world at its hover pose (no root joint;
+        the wings use the still-air forms), for tethered tests.
+    plugins : bool, default True
+        Add the wing plugins ``aero_right``/``aero_left`` (with their load
+        sensors) and the ``mjflap.kinematics`` instance.
+    coeffs : CoefficientSet, optional
+        Of the wing plugins; default BEM (eq 2.4) of the planform at AIR_DENSITY.
+    series : ndarray, optional
+        Packed series of the kinematics plugin (``Actuation.series``); default
+        zeros (run time: :func:`mjflap.sim.plugin.set_kinematics`).
+    same_sides : bool, default True
+        Both sides follow the right side's series.
 
     Returns
     -------
@@ -419,6 +435,11 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
     _add_wings(thorax, morph, defaults["wing"])
     _add_actuators(spec, morph)
     _add_sensors(spec)
+    if plugins:  # mjflap.wing on both wing bodies, mjflap.kinematics on the 18 servos
+        plugin.add_flapping(spec, coeffs or bem(morph.planform, AIR_DENSITY), [
+            (WING_BODIES[s], WING_PLUGINS[s], PIVOT_SITES[s], f"{JOINT_KINDS[2]}_{s}",
+             s == "left") for s in SIDES], POSITION_ACTUATORS + VELOCITY_ACTUATORS
+            + FEEDFORWARD_ACTUATORS, still=not free, series=series, same_sides=same_sides)
     _add_hover_key(spec, morph, free)
     return spec
 
@@ -428,7 +449,9 @@ def build_spec(morph: Morphology, *, free: bool = True) -> mujoco.MjSpec:
 _EXACT_QUAT_BODIES = tuple(STROKE_PLANE_BODIES.values()) + tuple(WING_BODIES.values())
 
 
-def build_xml(morph: Morphology, *, free: bool = True) -> str:
+def build_xml(morph: Morphology, *, free: bool = True, plugins: bool = True,
+              coeffs: CoefficientSet | None = None, series: np.ndarray | None = None,
+              same_sides: bool = True) -> str:
     """MJCF text of :func:`build_spec`, frames and mass properties at full precision.
 
     MuJoCo's writer keeps 6 digits; the quaternions of the stroke-plane and
@@ -448,14 +471,18 @@ def build_xml(morph: Morphology, *, free: bool = True) -> str:
         The insect.
     free : bool, default True
         False: the thorax welded to the world (no root joint).
+    plugins, coeffs, series, same_sides
+        As :func:`build_spec` (the kinematics numeric at full precision).
 
     Returns
     -------
     str
         The MJCF document, with a header comment naming its generator.
     """
-    spec = build_spec(morph, free=free)
+    spec = build_spec(morph, free=free, plugins=plugins, coeffs=coeffs, series=series,
+                      same_sides=same_sides)
     xml = spec.to_xml()
+    xml = plugin.exact_kinematics_numeric(xml, spec) if plugins else xml
     for name in _EXACT_QUAT_BODIES:
         body = spec.body(name)
         exact = " ".join(_fmt(v) for v in body.quat)
@@ -517,6 +544,7 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     path = DEFAULT_MODEL_PATH if path is None else Path(path)
     if not path.is_file():
         raise InputError(f"load_model: no model file at {str(path)!r}")
+    plugin.load_plugins()
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:

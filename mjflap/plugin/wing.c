@@ -1,0 +1,483 @@
+// mjflap.wing: quasi-steady aerodynamic loads of one wing, added to qfrc_passive.
+//
+// The per-step physics of mjflap/sim/kernel.py step_kernel for one wing (eq
+// 2.1-2.14 of Nakata, Liu & Bomphrey 2015 fed from the MuJoCo state; see
+// mjflap/sim/injection.py for the derivation), with the shared physics of
+// mjflap/core/regressors.py (sample_regressors, accumulate_loads) in the same
+// operation order. Config keys, plugin_state and sensor layout: README.md.
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mujoco/mujoco.h>
+
+#include "common.h"
+
+#define MAX_STRIPS 400
+#define HALF_PI 1.5707963267948966
+
+typedef struct {
+  int body, site, pdof, pidx, root, nd;
+  int dofs[MJFLAP_MAX_CHAIN];
+  int mirror, still, exact;
+  mjtNum lf[9], lt[9], lr[9];
+  int ns;
+  mjtNum r[MAX_STRIPS], aw[MAX_STRIPS], at[MAX_STRIPS], bw[MAX_STRIPS], bt[MAX_STRIPS];
+  mjtNum out[MJFLAP_N_OUT];
+} Wing;
+
+static const char* wing_attributes[] = {
+  "coefficients", "force", "torque", "r", "chord", "dr", "mirror", "pivot", "feathering",
+  "still", "exact_rotation", "wind",
+};
+
+// ---- shared physics (mjflap/core/regressors.py) ---------------------------
+
+static void translational(mjtNum ux, mjtNum uy, mjtNum kf[2][9]) {
+  mjtNum speed2 = ux * ux + uy * uy;
+  if (speed2 == 0.0) {
+    return;
+  }
+  mjtNum speed = sqrt(speed2);
+  mjtNum aoa = atan2(fabs(uy), fabs(ux));
+  mjtNum g1 = aoa * aoa * (aoa - HALF_PI);
+  mjtNum g2 = aoa * (aoa - HALF_PI);
+  mjtNum sgn = ux * uy >= 0.0 ? 1.0 : -1.0;
+  mjtNum lx = sgn * speed * uy, ly = -sgn * speed * ux;
+  kf[0][0] += g1 * lx;
+  kf[1][0] += g1 * ly;
+  kf[0][1] += g2 * lx;
+  kf[1][1] += g2 * ly;
+  mjtNum cx = ux * ux / speed;
+  mjtNum sx = uy * uy / speed;
+  kf[0][2] -= cx * ux;
+  kf[1][2] -= cx * uy;
+  kf[0][3] -= sx * ux;
+  kf[1][3] -= sx * uy;
+}
+
+static void sample_still(const mjtNum om[3], const mjtNum dom[3], mjtNum dalpha,
+                         mjtNum ddalpha, mjtNum kf[2][9], mjtNum kt[2][9]) {
+  mjtNum vx = om[1], vy = -om[0];
+  for (int a = 0; a < 2; a++) {
+    for (int j = 0; j < 9; j++) {
+      kf[a][j] = 0.0;
+    }
+  }
+  translational(vx, vy, kf);
+  kf[1][4] = dalpha * sqrt(vx * vx + vy * vy);
+  kf[1][5] = -dom[0] + om[1] * om[2];
+  kf[1][6] = dalpha * vx;
+  kf[1][7] = ddalpha;
+  kf[1][8] = dalpha * fabs(dalpha);
+  memcpy(kt, kf, sizeof(mjtNum) * 18);
+}
+
+static void sample_strips(const Wing* w, const mjtNum om[3], const mjtNum dom[3],
+                          mjtNum dalpha, mjtNum ddalpha, const mjtNum vel[3],
+                          const mjtNum acc[3], mjtNum kf[2][9], mjtNum kt[2][9]) {
+  mjtNum vx = om[1], vy = -om[0];
+  mjtNum ay = -dom[0] + om[1] * om[2];
+  mjtNum v0 = vel[0], v1 = vel[1], a1 = acc[1];
+  mjtNum f0 = 0, f1 = 0, f2 = 0, f3 = 0, f4 = 0, f5 = 0, f6 = 0, f7 = 0;
+  mjtNum t0 = 0, t1 = 0, t2 = 0, t3 = 0, t4 = 0, t5 = 0, t6 = 0, t7 = 0;
+  mjtNum f_rc = 0, f_am1 = 0, f_am2 = 0, t_rc = 0, t_am1 = 0, t_am2 = 0;
+  for (int i = 0; i < w->ns; i++) {
+    mjtNum ri = w->r[i];
+    mjtNum ux = v0 + ri * vx;
+    mjtNum uy = v1 + ri * vy;
+    mjtNum speed2 = ux * ux + uy * uy;
+    mjtNum speed = sqrt(speed2);
+    if (speed2 != 0.0) {
+      mjtNum aoa = atan2(fabs(uy), fabs(ux));
+      mjtNum g1 = aoa * aoa * (aoa - HALF_PI);
+      mjtNum g2 = aoa * (aoa - HALF_PI);
+      mjtNum sgn = ux * uy >= 0.0 ? 1.0 : -1.0;
+      mjtNum lx = sgn * speed * uy, ly = -sgn * speed * ux;
+      mjtNum cx = ux * ux / speed;
+      mjtNum sx = uy * uy / speed;
+      mjtNum q = w->aw[i];
+      f0 += q * g1 * lx;
+      f4 += q * g1 * ly;
+      f1 += q * g2 * lx;
+      f5 += q * g2 * ly;
+      f2 -= q * cx * ux;
+      f6 -= q * cx * uy;
+      f3 -= q * sx * ux;
+      f7 -= q * sx * uy;
+      q = w->at[i];
+      t0 += q * g1 * lx;
+      t4 += q * g1 * ly;
+      t1 += q * g2 * lx;
+      t5 += q * g2 * ly;
+      t2 -= q * cx * ux;
+      t6 -= q * cx * uy;
+      t3 -= q * sx * ux;
+      t7 -= q * sx * uy;
+    }
+    mjtNum an = a1 + ri * ay;
+    f_rc += w->bw[i] * dalpha * speed;
+    f_am1 += w->bw[i] * an;
+    f_am2 += w->bw[i] * dalpha * ux;
+    t_rc += w->bt[i] * dalpha * speed;
+    t_am1 += w->bt[i] * an;
+    t_am2 += w->bt[i] * dalpha * ux;
+  }
+  kf[0][0] = f0; kf[0][1] = f1; kf[0][2] = f2; kf[0][3] = f3;
+  kf[1][0] = f4; kf[1][1] = f5; kf[1][2] = f6; kf[1][3] = f7;
+  kt[0][0] = t0; kt[0][1] = t1; kt[0][2] = t2; kt[0][3] = t3;
+  kt[1][0] = t4; kt[1][1] = t5; kt[1][2] = t6; kt[1][3] = t7;
+  for (int j = 4; j < 9; j++) {
+    kf[0][j] = 0.0;
+    kt[0][j] = 0.0;
+  }
+  kf[1][4] = f_rc; kf[1][5] = f_am1; kf[1][6] = f_am2;
+  kt[1][4] = t_rc; kt[1][5] = t_am1; kt[1][6] = t_am2;
+  kf[1][7] = ddalpha;
+  kf[1][8] = dalpha * fabs(dalpha);
+  kt[1][7] = kf[1][7];
+  kt[1][8] = kf[1][8];
+}
+
+// regressors x coefficients per eq 2.3 term, to the world frame with R (row
+// major, wing -> world); flip -1 maps a mirror image's loads back (F = D F',
+// T = -D T'). Writes out[] (layout O_*).
+static void accumulate(const Wing* w, mjtNum kf[2][9], mjtNum kt[2][9], const mjtNum* R,
+                       const mjtNum om[3], mjtNum flip, mjtNum* out) {
+  const mjtNum *lf = w->lf, *lt = w->lt, *lr = w->lr;
+  mjtNum p_tot = 0, f0 = 0, f1 = 0, f2 = 0, q0 = 0, q1 = 0, q2 = 0;
+  for (int gi = 0; gi < 5; gi++) {
+    mjtNum fx, fy, tx, ty, tz;
+    if (gi == 0) {
+      fx = 0.0 + kf[0][0] * lf[0] + kf[0][1] * lf[1];
+      fy = 0.0 + kf[1][0] * lf[0] + kf[1][1] * lf[1];
+      tx = 0.0 - kt[1][0] * lt[0] - kt[1][1] * lt[1];
+      ty = 0.0 + kt[0][0] * lt[0] + kt[0][1] * lt[1];
+      tz = 0.0 + kf[1][0] * lr[0] + kf[1][1] * lr[1];
+    } else if (gi == 1) {
+      fx = 0.0 + kf[0][2] * lf[2] + kf[0][3] * lf[3];
+      fy = 0.0 + kf[1][2] * lf[2] + kf[1][3] * lf[3];
+      tx = 0.0 - kt[1][2] * lt[2] - kt[1][3] * lt[3];
+      ty = 0.0 + kt[0][2] * lt[2] + kt[0][3] * lt[3];
+      tz = 0.0 + kf[1][2] * lr[2] + kf[1][3] * lr[3];
+    } else if (gi == 2) {
+      fx = 0.0;
+      fy = 0.0 + kf[1][4] * lf[4];
+      tx = 0.0 - kt[1][4] * lt[4];
+      ty = 0.0;
+      tz = 0.0 + kf[1][4] * lr[4];
+    } else if (gi == 3) {
+      fx = 0.0;
+      fy = 0.0 + kf[1][5] * lf[5] + kf[1][6] * lf[6] + kf[1][7] * lf[7];
+      tx = 0.0 - kt[1][5] * lt[5] - kt[1][6] * lt[6] - kt[1][7] * lt[7];
+      ty = 0.0;
+      tz = 0.0 + kf[1][5] * lr[5] + kf[1][6] * lr[6] + kf[1][7] * lr[7];
+    } else {
+      fx = 0.0;
+      fy = 0.0 + kf[1][8] * lf[8];
+      tx = 0.0 - kt[1][8] * lt[8];
+      ty = 0.0;
+      tz = 0.0 + kf[1][8] * lr[8];
+    }
+    mjtNum pw = -1.0 * (tx * om[0] + ty * om[1] + tz * om[2]);
+    out[MJFLAP_O_POWER_TERMS + gi] = pw;
+    p_tot += pw;
+    fy *= flip;
+    tx *= flip;
+    tz *= flip;
+    mjtNum g0 = R[0] * fx + R[1] * fy;
+    mjtNum g1 = R[3] * fx + R[4] * fy;
+    mjtNum g2 = R[6] * fx + R[7] * fy;
+    mjtNum h0 = R[0] * tx + R[1] * ty + R[2] * tz;
+    mjtNum h1 = R[3] * tx + R[4] * ty + R[5] * tz;
+    mjtNum h2 = R[6] * tx + R[7] * ty + R[8] * tz;
+    mjtNum* ft = out + MJFLAP_O_FORCE_TERMS + 3 * gi;
+    mjtNum* tt = out + MJFLAP_O_TORQUE_TERMS + 3 * gi;
+    ft[0] = g0; ft[1] = g1; ft[2] = g2;
+    tt[0] = h0; tt[1] = h1; tt[2] = h2;
+    f0 += g0; f1 += g1; f2 += g2;
+    q0 += h0; q1 += h1; q2 += h2;
+  }
+  out[MJFLAP_O_FORCE] = f0; out[MJFLAP_O_FORCE + 1] = f1; out[MJFLAP_O_FORCE + 2] = f2;
+  out[MJFLAP_O_TORQUE] = q0; out[MJFLAP_O_TORQUE + 1] = q1; out[MJFLAP_O_TORQUE + 2] = q2;
+  out[MJFLAP_O_POWER] = p_tot;
+}
+
+static void cross(mjtNum r[3], const mjtNum a[3], const mjtNum b[3]) {
+  mjtNum x = a[1] * b[2] - a[2] * b[1];
+  mjtNum y = a[2] * b[0] - a[0] * b[2];
+  mjtNum z = a[0] * b[1] - a[1] * b[0];
+  r[0] = x; r[1] = y; r[2] = z;
+}
+
+// ---- plugin callbacks -------------------------------------------------------
+
+static int wing_nstate(const mjModel* m, int instance) {
+  int b = mjflap_instance_body(m, instance);
+  int nd = b > 0 ? mjflap_dof_chain(m, b, NULL, 1 << 30) : 0;
+  return MJFLAP_S_QACC + 2 * nd + 1;
+}
+
+static int wing_nsensordata(const mjModel* m, int instance, int sensor_id) {
+  return MJFLAP_N_OUT;
+}
+
+static int fail(int instance, const char* what) {
+  mju_warning("mjflap.wing instance %d: %s", instance, what);
+  return -1;
+}
+
+static int wing_parse(const mjModel* m, int instance, Wing* w) {
+  int n;
+  w->body = mjflap_instance_body(m, instance);
+  if (w->body <= 0) {
+    return fail(instance, "must be attached to a wing body (<body><plugin .../>)");
+  }
+  w->nd = mjflap_dof_chain(m, w->body, w->dofs, MJFLAP_MAX_CHAIN);
+  if (w->nd < 0) {
+    return fail(instance, "the wing is moved by too many degrees of freedom");
+  }
+  w->root = m->body_rootid[w->body];
+  const char* pivot = mj_getPluginConfig(m, instance, "pivot");
+  w->site = (pivot && *pivot) ? mj_name2id(m, mjOBJ_SITE, pivot) : -1;
+  if (w->site < 0) {
+    return fail(instance, "config 'pivot' must name a site (the wing's pivot)");
+  }
+  const char* feath = mj_getPluginConfig(m, instance, "feathering");
+  int jnt = (feath && *feath) ? mj_name2id(m, mjOBJ_JOINT, feath) : -1;
+  if (jnt < 0 || m->jnt_type[jnt] != mjJNT_HINGE) {
+    return fail(instance, "config 'feathering' must name the wing's feathering hinge");
+  }
+  w->pdof = m->jnt_dofadr[jnt];
+  w->pidx = -1;
+  for (int j = 0; j < w->nd; j++) {
+    if (w->dofs[j] == w->pdof) {
+      w->pidx = j;
+    }
+  }
+  if (w->pidx < 0) {
+    return fail(instance, "config 'feathering': that hinge does not move this wing");
+  }
+  if (mjflap_config_numbers(m, instance, "force", w->lf, 9, &n) || n != 9) {
+    return fail(instance, "config 'force' must hold the 9 force coefficients l_f");
+  }
+  mjtNum torque[18];
+  if (mjflap_config_numbers(m, instance, "torque", torque, 18, &n) || n != 18) {
+    return fail(instance, "config 'torque' must hold the 18 torque coefficients l_t");
+  }
+  memcpy(w->lt, torque, sizeof(mjtNum) * 9);
+  memcpy(w->lr, torque + 9, sizeof(mjtNum) * 9);
+  mjtNum chord[MAX_STRIPS], dr[MAX_STRIPS];
+  int nc, ndr;
+  if (mjflap_config_numbers(m, instance, "r", w->r, MAX_STRIPS, &w->ns)
+      || mjflap_config_numbers(m, instance, "chord", chord, MAX_STRIPS, &nc)
+      || mjflap_config_numbers(m, instance, "dr", dr, MAX_STRIPS, &ndr)
+      || w->ns < 1 || nc != w->ns || ndr != w->ns) {
+    return fail(instance, "configs 'r', 'chord', 'dr' must be equally long strip lists");
+  }
+  mjtNum sa2 = 0, sa3 = 0, sb1 = 0, sb2 = 0;
+  for (int i = 0; i < w->ns; i++) {
+    mjtNum r = w->r[i], wa = chord[i] * dr[i], wb = chord[i] * chord[i] * dr[i];
+    if (!(r > 0 && chord[i] > 0 && dr[i] > 0) || !isfinite(r + chord[i] + dr[i])) {
+      return fail(instance, "strips need r, chord, dr > 0 (metres)");
+    }
+    sa2 += wa * r * r;
+    sa3 += wa * r * r * r;
+    sb1 += wb * r;
+    sb2 += wb * r * r;
+  }
+  for (int i = 0; i < w->ns; i++) {
+    mjtNum r = w->r[i], wa = chord[i] * dr[i], wb = chord[i] * chord[i] * dr[i];
+    w->aw[i] = wa / sa2;
+    w->at[i] = wa * r / sa3;
+    w->bw[i] = wb / sb1;
+    w->bt[i] = wb * r / sb2;
+  }
+  if (mjflap_config_int(m, instance, "mirror", 0, &w->mirror)
+      || mjflap_config_int(m, instance, "still", 0, &w->still)
+      || mjflap_config_int(m, instance, "exact_rotation", 0, &w->exact)) {
+    return fail(instance, "configs 'mirror', 'still', 'exact_rotation' must be 0 or 1");
+  }
+  mjtNum wind[3];
+  if (mjflap_config_numbers(m, instance, "wind", wind, 3, &n) || (n != 0 && n != 3)) {
+    return fail(instance, "config 'wind' must be 3 numbers (m/s, world frame)");
+  }
+  return 0;
+}
+
+static void wing_reset(const mjModel* m, mjtNum* state, void* plugin_data, int instance) {
+  int b = mjflap_instance_body(m, instance);
+  int nd = b > 0 ? mjflap_dof_chain(m, b, NULL, 1 << 30) : 0;
+  mju_zero(state, MJFLAP_S_QACC + 2 * nd + 1);
+  int n = 0;
+  mjflap_config_numbers(m, instance, "wind", state + MJFLAP_S_WIND, 3, &n);
+  if (n != 3) {
+    mju_zero(state + MJFLAP_S_WIND, 3);
+  }
+  state[MJFLAP_S_ON] = 1;
+}
+
+static int wing_init(const mjModel* m, mjData* d, int instance) {
+  Wing* w = (Wing*)calloc(1, sizeof(Wing));
+  if (!w) {
+    return -1;
+  }
+  if (wing_parse(m, instance, w)) {
+    free(w);
+    return -1;
+  }
+  d->plugin_data[instance] = (uintptr_t)w;
+  wing_reset(m, d->plugin_state + m->plugin_stateadr[instance], w, instance);
+  return 0;
+}
+
+static void wing_destroy(mjData* d, int instance) {
+  free((Wing*)d->plugin_data[instance]);
+  d->plugin_data[instance] = 0;
+}
+
+static void wing_copy(mjData* dest, const mjModel* m, const mjData* src, int instance) {
+  Wing* w = (Wing*)malloc(sizeof(Wing));
+  memcpy(w, (const Wing*)src->plugin_data[instance], sizeof(Wing));
+  free((Wing*)dest->plugin_data[instance]);
+  dest->plugin_data[instance] = (uintptr_t)w;
+}
+
+static void wing_sensor(const mjModel* m, mjData* d, int instance, const Wing* w) {
+  for (int s = 0; s < m->nsensor; s++) {
+    if (m->sensor_type[s] == mjSENS_PLUGIN && m->sensor_plugin[s] == instance) {
+      mju_copy(d->sensordata + m->sensor_adr[s], w->out, MJFLAP_N_OUT);
+    }
+  }
+}
+
+static void wing_passive(const mjModel* m, mjData* d, int instance, Wing* w) {
+  mjtNum* st = d->plugin_state + m->plugin_stateadr[instance];
+  int nd = w->nd;
+  const mjtNum* qa = st + MJFLAP_S_QACC;
+  mjtNum* qv_last = st + MJFLAP_S_QACC + nd;
+  if (st[MJFLAP_S_QACC + 2 * nd] == 0) {  // first evaluation after a reset: start the lag
+    for (int j = 0; j < nd; j++) {
+      qv_last[j] = d->qvel[w->dofs[j]];
+    }
+    st[MJFLAP_S_QACC + 2 * nd] = 1;
+  }
+  if (st[MJFLAP_S_ON] == 0) {  // switched off in this mjData: no loads
+    mju_zero(w->out, MJFLAP_N_OUT);
+    return;
+  }
+  const mjtNum* wind = st + MJFLAP_S_WIND;
+  const mjtNum* R = d->xmat + 9 * w->body;
+  const mjtNum* p = d->site_xpos + 3 * w->site;
+  const mjtNum* com = d->subtree_com + 3 * w->root;
+  mjtNum dvec[3] = {p[0] - com[0], p[1] - com[1], p[2] - com[2]};
+  const mjtNum* c = d->cvel + 6 * w->body;
+  mjtNum om_w[3] = {c[0], c[1], c[2]};
+  mjtNum t[3], v[3];
+  cross(t, om_w, dvec);
+  v[0] = c[3] + t[0]; v[1] = c[4] + t[1]; v[2] = c[5] + t[2];
+  // spatial acceleration: current cdof, cdof_dot, qvel; lagged qacc (README)
+  mjtNum e[3] = {0, 0, 0}, l[3] = {0, 0, 0};
+  for (int j = 0; j < nd; j++) {
+    int dof = w->dofs[j];
+    mjtNum a = qa[j], qv = d->qvel[dof];
+    const mjtNum* g = d->cdof + 6 * dof;
+    const mjtNum* h = d->cdof_dot + 6 * dof;
+    for (int k = 0; k < 3; k++) {
+      e[k] += g[k] * a + h[k] * qv;
+      l[k] += g[k + 3] * a + h[k + 3] * qv;
+    }
+  }
+  mjtNum c1[3], c2[3], acc_w[3];
+  cross(c1, e, dvec);
+  cross(c2, om_w, v);
+  for (int k = 0; k < 3; k++) {
+    acc_w[k] = l[k] + c1[k] + c2[k];
+    v[k] -= wind[k];
+  }
+  mjtNum om[3], dom[3], ve[3], ac[3];
+  for (int k = 0; k < 3; k++) {  // world -> wing frame (R^T x)
+    om[k] = R[k] * om_w[0] + R[3 + k] * om_w[1] + R[6 + k] * om_w[2];
+    dom[k] = R[k] * e[0] + R[3 + k] * e[1] + R[6 + k] * e[2];
+    ve[k] = R[k] * v[0] + R[3 + k] * v[1] + R[6 + k] * v[2];
+    ac[k] = R[k] * acc_w[0] + R[3 + k] * acc_w[1] + R[6 + k] * acc_w[2];
+  }
+  if (w->mirror) {  // evaluate the mirror image as a right wing
+    om[0] = -om[0]; om[2] = -om[2]; dom[0] = -dom[0]; dom[2] = -dom[2];
+    ve[1] = -ve[1]; ac[1] = -ac[1];
+  }
+  mjtNum dalpha = d->qvel[w->pdof], ddalpha = qa[w->pidx];
+  if (w->exact) {  // wing-frame rotation about the feathering axis
+    dalpha = om[2];
+    ddalpha = dom[2];
+  }
+  mjtNum kf[2][9], kt[2][9];
+  int still = w->still && wind[0] == 0 && wind[1] == 0 && wind[2] == 0;
+  if (still) {
+    sample_still(om, dom, dalpha, ddalpha, kf, kt);
+  } else {
+    sample_strips(w, om, dom, dalpha, ddalpha, ve, ac, kf, kt);
+  }
+  accumulate(w, kf, kt, R, om, w->mirror ? -1.0 : 1.0, w->out);
+  // generalized force of the wrench (F at the pivot p, T about it): what
+  // mj_applyFT gives, J^T (F, T), from the dofs' motions cdof = (w_j, v_j) at
+  // the root's subtree com c: q_j = w_j . (T + (p - c) x F) + v_j . F
+  const mjtNum* f = w->out + MJFLAP_O_FORCE;
+  mjtNum tc[3];
+  cross(tc, dvec, f);
+  for (int k = 0; k < 3; k++) {
+    tc[k] += w->out[MJFLAP_O_TORQUE + k];
+  }
+  for (int j = 0; j < nd; j++) {
+    const mjtNum* g = d->cdof + 6 * w->dofs[j];
+    d->qfrc_passive[w->dofs[j]] += g[0] * tc[0] + g[1] * tc[1] + g[2] * tc[2]
+                                   + g[3] * f[0] + g[4] * f[1] + g[5] * f[2];
+  }
+}
+
+static void wing_compute(const mjModel* m, mjData* d, int instance, int capability_bit) {
+  Wing* w = (Wing*)d->plugin_data[instance];
+  if (capability_bit == mjPLUGIN_PASSIVE) {
+    wing_passive(m, d, instance, w);
+  } else if (capability_bit == mjPLUGIN_SENSOR) {
+    wing_sensor(m, d, instance, w);
+  }
+}
+
+// after the integrator wrote the new state: the step's effective acceleration
+// (qvel_new - qvel_last) / dt becomes the lag of the next step
+static void wing_advance(const mjModel* m, mjData* d, int instance) {
+  Wing* w = (Wing*)d->plugin_data[instance];
+  mjtNum* st = d->plugin_state + m->plugin_stateadr[instance];
+  int nd = w->nd;
+  mjtNum* qa = st + MJFLAP_S_QACC;
+  mjtNum* qv_last = st + MJFLAP_S_QACC + nd;
+  mjtNum inv_dt = 1.0 / m->opt.timestep;
+  if (st[MJFLAP_S_QACC + 2 * nd] == 0) {
+    return;  // never evaluated since the reset: nothing to difference against
+  }
+  for (int j = 0; j < nd; j++) {
+    mjtNum qv = d->qvel[w->dofs[j]];
+    qa[j] = (qv - qv_last[j]) * inv_dt;
+    qv_last[j] = qv;
+  }
+}
+
+int mjflap_register_wing(void) {
+  mjpPlugin plugin;
+  mjp_defaultPlugin(&plugin);
+  plugin.name = "mjflap.wing";
+  plugin.capabilityflags |= mjPLUGIN_PASSIVE | mjPLUGIN_SENSOR;
+  plugin.needstage = mjSTAGE_VEL;
+  plugin.nattribute = sizeof(wing_attributes) / sizeof(wing_attributes[0]);
+  plugin.attributes = wing_attributes;
+  plugin.nstate = wing_nstate;
+  plugin.nsensordata = wing_nsensordata;
+  plugin.init = wing_init;
+  plugin.destroy = wing_destroy;
+  plugin.copy = wing_copy;
+  plugin.reset = wing_reset;
+  plugin.compute = wing_compute;
+  plugin.advance = wing_advance;
+  return mjp_registerPlugin(&plugin);
+}

@@ -1,0 +1,75 @@
+"""Build step of the mjflap MuJoCo plugin library (everything else is pyproject.toml).
+
+``mjflap/plugin/*.c`` are compiled into one plain shared library,
+``mjflap/plugin/libmjflap_plugin.so`` (not a Python module; MuJoCo loads it
+with ``mj_loadPluginLibrary``), against the headers of the ``mujoco`` wheel
+present at build time and linked to its ``libmujoco`` by soname, exactly as
+MuJoCo's own plugin libraries are. pyproject.toml pins that wheel to the same
+version at build and run time. Without a C compiler the build goes on without
+the library and says so; ``mjflap.plugin_library()`` then raises naming the fix.
+
+In a source checkout: ``python setup.py build_ext --inplace`` (what
+``pip install -e .`` does) rebuilds it in place.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import sys
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+PLUGIN = "mjflap.plugin.libmjflap_plugin"
+SOURCES = ["mjflap/plugin/register.c", "mjflap/plugin/wing.c", "mjflap/plugin/kinematics.c"]
+
+
+class PluginBuild(build_ext):
+    """build_ext for a plain shared library linked to the mujoco wheel's libmujoco."""
+
+    def get_ext_filename(self, fullname: str) -> str:
+        # called with the full dotted name and (distutils) with its last part
+        if fullname in (PLUGIN, PLUGIN.rsplit(".", 1)[1]):
+            suffix = ".dylib" if sys.platform == "darwin" else ".so"
+            return os.path.join(*fullname.split(".")) + suffix
+        return super().get_ext_filename(fullname)
+
+    def get_export_symbols(self, ext: Extension) -> list[str]:
+        return [] if ext.name == PLUGIN else super().get_export_symbols(ext)
+
+    def build_extension(self, ext: Extension) -> None:
+        if ext.name != PLUGIN:
+            super().build_extension(ext)
+            return
+        try:
+            import mujoco
+        except ImportError as exc:  # pragma: no cover - build requirement
+            raise RuntimeError("building the mjflap plugin needs the mujoco wheel "
+                               "(a build requirement in pyproject.toml)") from exc
+        root = os.path.dirname(mujoco.__file__)
+        pattern = "libmujoco.*.dylib" if sys.platform == "darwin" else "libmujoco.so.*"
+        libs = sorted(glob.glob(os.path.join(root, pattern)))
+        if not libs:
+            raise RuntimeError(f"no libmujoco in {root}")
+        ext.include_dirs.append(os.path.join(root, "include"))
+        ext.extra_link_args += [libs[0]]  # recorded by soname, as MuJoCo's plugins are
+        rpath = "@loader_path/../../mujoco" if sys.platform == "darwin" else "$ORIGIN/../../mujoco"
+        ext.extra_link_args += [f"-Wl,-rpath,{rpath}"]
+        try:
+            super().build_extension(ext)
+        except Exception as exc:  # noqa: BLE001 - no compiler: install without the plugin
+            print(f"WARNING: mjflap: the MuJoCo plugin library was not built ({exc}); "
+                  "mjflap's MuJoCo simulation needs it: install a C compiler and reinstall "
+                  "mjflap", file=sys.stderr)
+
+
+setup(
+    ext_modules=[Extension(
+        PLUGIN, sources=SOURCES, depends=["mjflap/plugin/common.h"],
+        extra_compile_args=["-O2", "-fno-math-errno", "-fvisibility=hidden", "-ffp-contract=off",
+                            "-std=c99"],
+        libraries=["m"],
+    )],
+    cmdclass={"build_ext": PluginBuild},
+)
