@@ -325,3 +325,20 @@ def _exact_reference(m, snap, coeffs, weights, qacc):
 
 def test_joints_are_the_wing_hinges(model):
     assert all(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) >= 0 for j in WING_JOINTS)
+
+
+def test_angle_of_attack_arctangent_is_within_2_ulp_of_atan2():
+    """The strips' atan2(|uy|, |ux|) (Cephes rational arctangent) against numpy."""
+    import ctypes
+
+    f = ctypes.CDLL(str(plugin.load_plugins())).mjflap_plugin_aoa
+    f.restype, f.argtypes = ctypes.c_double, [ctypes.c_double, ctypes.c_double]
+    rng = np.random.default_rng(0)
+    n = 100_000
+    y = rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 3, n)
+    x = rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 3, n)
+    y[:100], x[100:200], x[200:300] = 0.0, 0.0, y[200:300]  # 0, pi/2, pi/4
+    got = np.array([f(a, b) for a, b in zip(y, x, strict=True)])
+    ref = np.arctan2(np.abs(y), np.abs(x))
+    assert np.all(got[:100] == 0.0)
+    assert np.all(np.abs(got - ref) <= 2 * np.spacing(np.maximum(ref, np.finfo(float).tiny)))

@@ -31,6 +31,54 @@ static const char* wing_attributes[] = {
   "still", "exact_rotation", "wind",
 };
 
+// ---- angle of attack ----------------------------------------------------------
+//
+// atan2(a, b) for a, b >= 0 (not both 0), in [0, pi/2]: the Cephes arctangent
+// (S. L. Moshier, Methods and Programs for Mathematical Functions, 1989:
+// x + x^3 P(x^2)/Q(x^2) on [0, 0.66], degree 4/5, peak relative error 2.6e-18
+// in exact arithmetic), on min/max and folded back. A third of libm's atan2
+// time here (measured 30 ns -> ~10 ns; 24 per step); within 2 ulp of it
+// (tests/test_plugin.py checks 1e5 arguments against numpy).
+
+#define AT_P0 -8.750608600031904122785e-1
+#define AT_P1 -1.615753718733365076637e1
+#define AT_P2 -7.500855792314704667340e1
+#define AT_P3 -1.228866684490136173410e2
+#define AT_P4 -6.485021904942025371773e1
+#define AT_Q0 2.485846490142306297962e1
+#define AT_Q1 1.650270098316988542046e2
+#define AT_Q2 4.328810604912902668951e2
+#define AT_Q3 4.853903996359136964868e2
+#define AT_Q4 1.945506571482613964425e2
+#define AT_PIO4 7.85398163397448309616e-1
+#define AT_MOREBITS 6.123233995736765886130e-17  // pi/2 - (double)(pi/2)
+
+static inline mjtNum atan01(mjtNum t) {  // arctan of t in [0, 1]
+  mjtNum y = 0.0, c = 0.0, x = t;
+  if (t > 0.66) {
+    y = AT_PIO4;
+    c = 0.5 * AT_MOREBITS;
+    x = (t - 1.0) / (t + 1.0);
+  }
+  mjtNum z = x * x;
+  mjtNum p = (((AT_P0 * z + AT_P1) * z + AT_P2) * z + AT_P3) * z + AT_P4;
+  mjtNum q = ((((z + AT_Q0) * z + AT_Q1) * z + AT_Q2) * z + AT_Q3) * z + AT_Q4;
+  return y + ((x + x * z * (p / q)) + c);
+}
+
+static inline mjtNum aoa_of(mjtNum a, mjtNum b) {  // atan2(a, b), a, b >= 0
+  if (a <= b) {
+    return atan01(a / b);
+  }
+  return (HALF_PI - atan01(b / a)) + AT_MOREBITS;
+}
+
+// exported for the accuracy test: atan2(|uy|, |ux|) as the strips use it
+#if defined(__GNUC__)
+__attribute__((visibility("default")))
+#endif
+double mjflap_plugin_aoa(double uy, double ux) { return aoa_of(fabs(uy), fabs(ux)); }
+
 // ---- shared physics (mjflap/core/regressors.py) ---------------------------
 
 static void translational(mjtNum ux, mjtNum uy, mjtNum kf[2][9]) {
@@ -89,13 +137,14 @@ static void sample_strips(const Wing* w, const mjtNum om[3], const mjtNum dom[3]
     mjtNum speed2 = ux * ux + uy * uy;
     mjtNum speed = sqrt(speed2);
     if (speed2 != 0.0) {
-      mjtNum aoa = atan2(fabs(uy), fabs(ux));
+      mjtNum aoa = aoa_of(fabs(uy), fabs(ux));
       mjtNum g1 = aoa * aoa * (aoa - HALF_PI);
       mjtNum g2 = aoa * (aoa - HALF_PI);
       mjtNum sgn = ux * uy >= 0.0 ? 1.0 : -1.0;
       mjtNum lx = sgn * speed * uy, ly = -sgn * speed * ux;
-      mjtNum cx = ux * ux / speed;
-      mjtNum sx = uy * uy / speed;
+      mjtNum inv = 1.0 / speed;
+      mjtNum cx = ux * ux * inv;  // cos^2(AoA) |u|
+      mjtNum sx = uy * uy * inv;  // sin^2(AoA) |u|
       mjtNum q = w->aw[i];
       f0 += q * g1 * lx;
       f4 += q * g1 * ly;
