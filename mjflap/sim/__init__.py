@@ -14,7 +14,8 @@ Modules in data-path order (Nakata, Liu & Bomphrey 2015 for the equations):
 * :mod:`mjflap.sim.plugin` -- mjflap's MuJoCo engine plugins (``mjflap.wing``:
   eq 2.3-2.14 loads of a wing in ``mj_passive``, reported as sensors;
   ``mjflap.kinematics``: the servo controls) from Python: loading, MJCF
-  config, run-time state;
+  config, run-time state; :mod:`mjflap.sim.attach` puts mjflap wings on any
+  MJCF (:func:`attach`);
 * :mod:`mjflap.sim.actuation` -- servos that make the hinges track prescribed
   eq 2.1 kinematics (position + velocity servo + inverse-dynamics
   feedforward), packed into the Fourier series the kinematics plugin evaluates;
@@ -54,11 +55,17 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "load_model": "mjflap.sim.model",
     # actuation
     "Actuation": "mjflap.sim.actuation",
-    # plugins and configured models
+    # engine plugins (mjflap/plugin) and attaching wings to any model
     "plugin_library": "mjflap.sim.plugin",
+    "load_plugins": "mjflap.sim.plugin",
     "set_kinematics": "mjflap.sim.plugin",
-    "coefficient_model": "mjflap.sim.configure",
+    "set_wind": "mjflap.sim.plugin",
+    "wing_sensors": "mjflap.sim.plugin",
     "WING_STRIPS": "mjflap.sim.plugin",
+    "attach": "mjflap.sim.attach",
+    "WingMount": "mjflap.sim.attach",
+    # configured models
+    "coefficient_model": "mjflap.sim.configure",
     "reference_loads": "mjflap.sim.injection",
     # simulation
     "Simulation": "mjflap.sim.simulation",
