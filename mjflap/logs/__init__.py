@@ -24,8 +24,8 @@ The modules, in data-path order:
   ``ros2msg`` schemas of float64 fields, bit-exact ``cdr`` messages) and the
   row layout they are gathered from.
 * :mod:`~mjflap.logs.encoder` -- one compiled, GIL-free call per chunk: the
-  CDR messages, the Foxglove JSON from fixed-width templates, body poses by
-  ``mj_kinematics`` (through :mod:`mjflap.sim.libmujoco`) and the message
+  CDR messages, the Foxglove JSON from fixed-width templates (body poses by
+  ``mj_kinematics`` through the bindings, per scene frame) and the message
   indexes. :mod:`~mjflap.logs.mcapfile` -- :class:`McapWriter`, the MCAP
   records around the chunks (header, schemas, channels, attachments,
   summary, footer).

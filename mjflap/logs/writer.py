@@ -38,7 +38,7 @@ default (``compression="zstd"`` halves the file but costs ~1.3 ms per
 wingbeat, more than the simulation itself).
 
 With :meth:`mjflap.sim.Simulation.run` the log is fed by :meth:`FlightLog.on_chunk`:
-the compiled stepping loop fills the simulation's record buffer, the log hands a
+MuJoCo's loop (whole chunks) fills the simulation's record buffer, the log hands a
 view of a whole chunk's rows to the writer (its :meth:`FlightLog.chunk_boundary`
 ends the simulation's chunk exactly where a log chunk is full; partial chunks
 are copied) and the encoder encodes them (same bytes as the per-step
@@ -598,7 +598,7 @@ class FlightLog:
     def chunk_boundary(self, sim: Any) -> int:
         """Steps until the next chunk of the log is full.
 
-        The simulation ends its compiled chunk there, so each log chunk is
+        The simulation ends its chunk of MuJoCo steps there, so each log chunk is
         written as soon as it is simulated.
 
         Parameters

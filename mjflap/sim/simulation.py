@@ -232,9 +232,14 @@ class Simulation:
 
     @property
     def model_xml(self) -> str | None:
-        """MJCF text of :attr:`model` when mjflap compiled it (a flight log's
-        ``model.xml``; :func:`mjflap.sim.configure.model_xml`), else None."""
-        return model_xml(self.model) or None
+        """MJCF text of :attr:`model` (a flight log's ``model.xml``): as set, else
+        the XML of a model mjflap compiled (:func:`mjflap.sim.configure.model_xml`),
+        else None."""
+        return getattr(self, "_xml", None) or model_xml(self.model) or None
+
+    @model_xml.setter
+    def model_xml(self, xml: str | None) -> None:
+        self._xml = xml
 
     @property
     def lagged_qacc(self) -> np.ndarray:
@@ -420,9 +425,8 @@ class Simulation:
         try:
             mujoco.mj_forward(self.model, self.data)
         except mujoco.FatalError as exc:
-            msg = str(exc).replace("\n", " ")
-            raise SimulationError(f"Simulation.set_state: MuJoCo error in mj_forward: {msg}",
-                                  partial=None) from exc
+            raise SimulationError("Simulation.set_state: MuJoCo error in mj_forward: "
+                                  + str(exc).replace("\n", " ")) from exc
 
     # ---- recording buffer ------------------------------------------------
     def _grow(self, rows: int) -> None:
@@ -555,8 +559,7 @@ class Simulation:
     def check(self) -> None:
         """Raise :class:`SimulationError` if the current state is bad.
 
-        Every step checks its own result; this checks :attr:`data` as it is
-        now (a MuJoCo warning or a non-finite qpos or qvel), e.g. after editing it.
+        Every step checks its own result; this checks :attr:`data` as it is now.
         """
         d = self.data
         why = warning_name(d.warning.number)

@@ -129,7 +129,7 @@ class ChunkStepper:
         if why:
             self.failure = f"MuJoCo warning {why}"
             return None
-        if not (np.isfinite(state).all() and np.isfinite(sens).all()):
+        if not (np.isfinite(state.sum()) and np.isfinite(sens.sum())):
             self.failure = "non-finite state or sensor value"
             return None
         b.get_data(0, d)
@@ -166,18 +166,27 @@ def fill_rows(rows: np.ndarray, j: np.ndarray, start: np.ndarray, state: np.ndar
         Sensor columns of both wings' loads (:attr:`WingPlugins.load_columns`).
     """
     ns = start.shape[0]
+    n = len(j)
+    dense = j[-1] - j[0] == n - 1  # every step of a range (record_every 1): slices, no copies
+    sel = slice(j[0], j[-1] + 1) if dense else j
+    prev = slice(j[0] - 1, j[-1]) if dense else j - 1
     if j[0] == 0:
         rows[0, :ns] = start
-        rows[1:, :ns] = state[j[1:] - 1, :ns]
+        rows[1:, :ns] = state[slice(0, n - 1) if dense else j[1:] - 1, :ns]
     else:
-        rows[:, :ns] = state[j - 1, :ns]
-    c = ctrl[j]
+        rows[:, :ns] = state[prev, :ns]
+    c = ctrl[sel]
     rows[:, layout["target"]] = c[:, actuator_ids[0]]
     rows[:, layout["target_rate"]] = c[:, actuator_ids[1]]
-    rows[:, layout["loads"]] = sens[j][:, load_columns]
+    lc = load_columns
+    if lc[-1] - lc[0] == len(lc) - 1:  # the wings' sensors side by side
+        rows[:, layout["loads"]] = sens[sel, lc[0]:lc[-1] + 1]
+    else:
+        rows[:, layout["loads"]] = sens[sel][:, lc]
     rows[:, layout["ctrl"]] = c
     act = layout["act"]
-    rows[:, act] = state[j, ns:ns + act.stop - act.start]
+    if act.stop > act.start:
+        rows[:, act] = state[sel, ns:ns + act.stop - act.start]
 
 
 class WingPlugins:
