@@ -162,6 +162,8 @@ class Simulation:
         self.fixed_body = not free
         self.coeffs = coeffs
         self.wings = WingPlugins(model)
+        lc = self.wings.load_columns
+        self._loads = slice(lc[0], lc[-1] + 1) if lc[-1] - lc[0] == lc.size - 1 else lc
         self._wind_value = _wind(wind, "Simulation")
         self._record_every = record_every
         self._observers = observers
@@ -282,6 +284,7 @@ class Simulation:
                              "kinematics only (these are not all FourierSeries)")
         plugin.set_kinematics(self.model, self.data, act)
         self.actuation, self.kinematics = act, act.kinematics[0]
+        self._targets = act.actuator_ids[:2].ravel()  # position, velocity servos
 
     # ---- observers ------------------------------------------------------
     @staticmethod
@@ -506,28 +509,25 @@ class Simulation:
         """Step k through the bindings, its row recorded (k == step_count)."""
         m, d, e = self.model, self.data, self._record_every
         row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch
-        lay = self.layout
-        row[0] = d.time
-        row[lay["qpos"]] = d.qpos
-        row[lay["qvel"]] = d.qvel
+        nq, nv, qpos, qvel, ctrl, sens = m.nq, m.nv, d.qpos, d.qvel, d.ctrl, d.sensordata
+        row[0] = t = d.time
+        row[1:1 + nq] = qpos
+        row[1 + nq:1 + nq + nv] = qvel
         try:
             mujoco.mj_step(m, d)
         except mujoco.FatalError as exc:
-            self._fail(k, float(row[0]), f"MuJoCo error: {exc}".replace("\n", " "), exc)
-        why = warning_name(d.warning.number)
-        if why:
-            self._fail(k, float(row[0]), f"MuJoCo warning {why}; MuJoCo may have reset "
-                                          "the data")
-        loads = d.sensordata[self.wings.load_columns]
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
-                and np.isfinite(loads).all()):
-            self._fail(k, float(row[0]), "non-finite state or aerodynamic loads")
-        ids = self.actuation.actuator_ids
-        row[lay["target"]] = d.ctrl[ids[0]]
-        row[lay["target_rate"]] = d.ctrl[ids[1]]
-        row[lay["loads"]] = loads
-        row[lay["ctrl"]] = d.ctrl
-        row[lay["act"]] = d.act
+            self._fail(k, t, f"MuJoCo error: {exc}".replace("\n", " "), exc)
+        if d.warning.number.any():
+            self._fail(k, t, f"MuJoCo warning {warning_name(d.warning.number)}; MuJoCo may "
+                             "have reset the data")
+        loads = sens[self._loads]
+        if not np.isfinite(qpos.sum() + qvel.sum() + loads.sum()):
+            self._fail(k, t, "non-finite state or aerodynamic loads")
+        c = 1 + nq + nv
+        row[c:c + 12] = ctrl[self._targets]
+        row[c + 12:c + 12 + 2 * N_OUT] = loads
+        row[c + 12 + 2 * N_OUT:c + 12 + 2 * N_OUT + m.nu] = ctrl
+        row[c + 12 + 2 * N_OUT + m.nu:] = d.act
         self.step_count = k + 1
 
     def _notify(self, k: int) -> None:
