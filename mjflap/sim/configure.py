@@ -109,10 +109,12 @@ def check_coefficients(model: mujoco.MjModel, coeffs: CoefficientSet) -> None:
         inst = plugin.wing_instances(model).get(WING_PLUGINS[side])
         if inst is None:
             raise InputError(f"model: no mjflap.wing instance {WING_PLUGINS[side]!r}")
-        got = dict(zip(order, _config(model, inst)[:len(order)], strict=True))
+        cfg = _config(model, inst)
+        got = dict(zip(order, cfg[:len(order)], strict=True))
         want = plugin.wing_config(coeffs, **_wing_settings(side, False))
         same = all(np.array_equal(np.array(got[k].split(), float),
                                   np.array(want[k].split(), float)) for k in order[1:])
+        same = same and (cfg[10] or "0") == want["exact_rotation"]  # 11th wing attribute
         if not same:
             raise InputError(
                 f"Simulation: the model's mjflap.wing {WING_PLUGINS[side]!r} carries the "
