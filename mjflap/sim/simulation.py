@@ -184,6 +184,10 @@ class Simulation:
         self._thorax = model.body(THORAX).id
         self._keep = True
         self._scratch = np.zeros(self._ncol)
+        d = self.data  # views of the data's arrays, fixed for its lifetime (the step path)
+        self._views = (d.qpos, d.qvel, d.ctrl, d.sensordata, d.act, d.warning.number)
+        self._cols = (nl, nl + model.nu + model.na)
+        self._nowarn = bytes(d.warning.number.nbytes)
         self.set_kinematics(kinematics, kinematics_left)
         self.reset()
 
@@ -509,25 +513,21 @@ class Simulation:
         """Step k through the bindings, its row recorded (k == step_count)."""
         m, d, e = self.model, self.data, self._record_every
         row = self._rec[(k - self._base) // e] if k % e == 0 else self._scratch
-        nq, nv, qpos, qvel, ctrl, sens = m.nq, m.nv, d.qpos, d.qvel, d.ctrl, d.sensordata
+        qpos, qvel, ctrl, sens, act, warn = self._views  # MuJoCo checks qpos, qvel, qacc
+        c, c3 = self._cols
         row[0] = t = d.time
-        row[1:1 + nq] = qpos
-        row[1 + nq:1 + nq + nv] = qvel
+        row[1:c - 12 - 2 * N_OUT] = np.concatenate((qpos, qvel))
         try:
             mujoco.mj_step(m, d)
         except mujoco.FatalError as exc:
             self._fail(k, t, f"MuJoCo error: {exc}".replace("\n", " "), exc)
-        if d.warning.number.any():
-            self._fail(k, t, f"MuJoCo warning {warning_name(d.warning.number)}; MuJoCo may "
-                             "have reset the data")
-        loads = sens[self._loads]
-        if not np.isfinite(qpos.sum() + qvel.sum() + loads.sum()):
-            self._fail(k, t, "non-finite state or aerodynamic loads")
-        c = 1 + nq + nv
-        row[c:c + 12] = ctrl[self._targets]
-        row[c + 12:c + 12 + 2 * N_OUT] = loads
-        row[c + 12 + 2 * N_OUT:c + 12 + 2 * N_OUT + m.nu] = ctrl
-        row[c + 12 + 2 * N_OUT + m.nu:] = d.act
+        if warn.tobytes() != self._nowarn:
+            self._fail(k, t, f"MuJoCo warning {warning_name(warn)}; MuJoCo may have reset "
+                             "the data")
+        post = np.concatenate((ctrl[self._targets], sens[self._loads], ctrl, act))
+        if not math.isfinite(post.sum()):
+            self._fail(k, t, "non-finite aerodynamic loads")
+        row[c - 12 - 2 * N_OUT:c3] = post
         self.step_count = k + 1
 
     def _notify(self, k: int) -> None:
