@@ -15,6 +15,7 @@ In a source checkout: ``python setup.py build_ext --inplace`` (what
 from __future__ import annotations
 
 import glob
+import importlib.util
 import os
 import sys
 
@@ -42,12 +43,11 @@ class PluginBuild(build_ext):
         if ext.name != PLUGIN:
             super().build_extension(ext)
             return
-        try:
-            import mujoco
-        except ImportError as exc:  # pragma: no cover - build requirement
+        spec = importlib.util.find_spec("mujoco")  # located, not imported
+        if spec is None or not spec.submodule_search_locations:
             raise RuntimeError("building the mjflap plugin needs the mujoco wheel "
-                               "(a build requirement in pyproject.toml)") from exc
-        root = os.path.dirname(mujoco.__file__)
+                               "(mujoco-core, a build requirement in pyproject.toml)")
+        root = list(spec.submodule_search_locations)[0]
         pattern = "libmujoco.*.dylib" if sys.platform == "darwin" else "libmujoco.so.*"
         libs = sorted(glob.glob(os.path.join(root, pattern)))
         if not libs:
