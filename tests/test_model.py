@@ -53,6 +53,9 @@ def test_committed_xml_is_generator_output(morph):
 
 
 def test_scene_loads():
+    from mjflap.sim.plugin import load_plugins
+
+    load_plugins()  # the model declares mjflap's plugins
     scene = mujoco.MjModel.from_xml_path(str(MODELS / "scene.xml"))
     M.check_model(scene)
     assert mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_GEOM, "floor") >= 0

@@ -342,3 +342,34 @@ def test_angle_of_attack_arctangent_is_within_2_ulp_of_atan2():
     ref = np.arctan2(np.abs(y), np.abs(x))
     assert np.all(got[:100] == 0.0)
     assert np.all(np.abs(got - ref) <= 2 * np.spacing(np.maximum(ref, np.finfo(float).tiny)))
+
+
+def test_state_carries_the_lag_copy_and_rollout_are_exact(model):
+    """mj_getState/mj_setState (mjSTATE_FULLPHYSICS includes plugin_state),
+    mj_copyData and a 2-thread mujoco.rollout reproduce plain stepping bit for bit."""
+    from mujoco import rollout
+
+    data = _start(model)
+    mujoco.mj_step(model, data, nstep=150)
+    start = _state(model, data)
+    copy = mujoco.MjData(model)
+    mujoco.mj_copyData(copy, model, data)
+    mujoco.mj_step(model, data, nstep=100)
+    mujoco.mj_step(model, copy, nstep=100)
+    assert np.array_equal(_state(model, copy), _state(model, data))
+    again = mujoco.MjData(model)
+    mujoco.mj_setState(model, again, start, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    mujoco.mj_step(model, again, nstep=100)
+    assert np.array_equal(_state(model, again), _state(model, data))
+    # rollout: 4 perturbed starts, 2 threads, against serial stepping
+    rng = np.random.default_rng(1)
+    starts = np.tile(start, (4, 1))
+    starts[:, 1 + 7:1 + 13] += rng.normal(0, 1e-3, (4, 6))  # wing angles
+    state, sensors = rollout.rollout([model] * 4, [mujoco.MjData(model) for _ in range(2)],
+                                     starts, nstep=60)
+    for i in range(4):
+        d = mujoco.MjData(model)
+        mujoco.mj_setState(model, d, starts[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_step(model, d, nstep=60)
+        assert np.array_equal(state[i, -1], _state(model, d))
+        assert np.array_equal(sensors[i, -1], d.sensordata)
