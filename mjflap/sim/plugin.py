@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from mjflap.core.coefficients import CoefficientSet
+from mjflap.core.wing import Planform
 from mjflap.errors import InputError, SimulationError
 
 __all__ = ["KINEMATICS_HARMONICS", "KINEMATICS_INSTANCE", "KINEMATICS_NUMERIC",
@@ -137,7 +138,7 @@ def _numbers(values) -> str:
 
 
 def wing_config(coeffs: CoefficientSet, *, pivot: str, feathering: str, mirror: bool,
-                strips: int = WING_STRIPS, still: bool = False,
+                planform: Planform | None = None, strips: int = WING_STRIPS, still: bool = False,
                 exact_rotation: bool | None = None,
                 wind: Sequence[float] = (0.0, 0.0, 0.0)) -> dict[str, str]:
     """MJCF ``<config>`` of one ``mjflap.wing`` instance (README.md of ``mjflap/plugin``).
@@ -155,6 +156,9 @@ def wing_config(coeffs: CoefficientSet, *, pivot: str, feathering: str, mirror: 
     mirror : bool
         Evaluate the wing as the mirror image of a right wing (the left wing
         of an mjflap model: wing frame normal flipped, ``mjflap.sim.model``).
+    planform : Planform, optional
+        The wing's strips; default ``coeffs.planform`` (the set's coefficients
+        are dimensional for it).
     strips : int
         Equal strips the coefficient set's planform is resampled to
         (:data:`WING_STRIPS`; the planform's own strips if equal).
@@ -182,7 +186,9 @@ def wing_config(coeffs: CoefficientSet, *, pivot: str, feathering: str, mirror: 
     w = np.asarray(wind, float).reshape(-1)
     if w.shape != (3,) or not np.all(np.isfinite(w)):
         raise InputError(f"wing_config: wind must be 3 finite numbers [m/s], got {wind!r}")
-    planform = coeffs.planform
+    planform = coeffs.planform if planform is None else planform
+    if not isinstance(planform, Planform):
+        raise InputError(f"wing_config: planform must be a Planform, got {type(planform)}")
     if strips != planform.r.size:
         planform = planform.resampled(strips)
     if exact_rotation is None:
