@@ -517,7 +517,7 @@ int mjflap_register_wing(void) {
   mjp_defaultPlugin(&plugin);
   plugin.name = "mjflap.wing";
   plugin.capabilityflags |= mjPLUGIN_PASSIVE | mjPLUGIN_SENSOR;
-  plugin.needstage = mjSTAGE_VEL;
+  plugin.needstage = mjSTAGE_ACC;
   plugin.nattribute = sizeof(wing_attributes) / sizeof(wing_attributes[0]);
   plugin.attributes = wing_attributes;
   plugin.nstate = wing_nstate;
