@@ -19,6 +19,7 @@
 typedef struct {
   int numeric;   // custom numeric holding [H, same, series...]
   int ids[18];   // actuators: position (6), velocity (6), feedforward (6)
+  int warned;    // a malformed numeric was reported (once per mjData)
 } Kinematics;
 
 static const char* kin_attributes[] = {"numeric", "actuators"};
@@ -147,13 +148,16 @@ static void kin_compute(const mjModel* m, mjData* d, int instance, int capabilit
   if (capability_bit != mjPLUGIN_PASSIVE) {
     return;
   }
-  const Kinematics* k = (const Kinematics*)d->plugin_data[instance];
+  Kinematics* k = (Kinematics*)d->plugin_data[instance];
   const mjtNum* num = m->numeric_data + m->numeric_adr[k->numeric];
   int size = m->numeric_size[k->numeric];
   int nh = (int)num[MJFLAP_K_HARMONICS];
   if (nh < 1 || MJFLAP_K_SERIES + MJFLAP_SERIES_COEF + 24 * nh > size) {
-    mju_warning("mjflap.kinematics: numeric holds %d harmonics but has room for %d; controls "
-                "not set", nh, (size - MJFLAP_K_SERIES - MJFLAP_SERIES_COEF) / 24);
+    if (!k->warned) {
+      mju_warning("mjflap.kinematics: numeric holds %d harmonics but has room for %d; "
+                  "controls not set", nh, (size - MJFLAP_K_SERIES - MJFLAP_SERIES_COEF) / 24);
+      k->warned = 1;
+    }
     return;
   }
   mjtNum out[3][6];
