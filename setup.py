@@ -67,7 +67,7 @@ class PluginBuild(build_ext):
 setup(
     ext_modules=[Extension(
         PLUGIN, sources=SOURCES, depends=["mjflap/plugin/common.h"],
-        extra_compile_args=["-O2", "-fno-math-errno", "-fvisibility=hidden", "-ffp-contract=off",
+        extra_compile_args=["-O3", "-fno-math-errno", "-fvisibility=hidden", "-ffp-contract=off",
                             "-std=c99"],
         libraries=["m"],
     )],
