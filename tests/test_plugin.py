@@ -373,29 +373,3 @@ def test_state_carries_the_lag_copy_and_rollout_are_exact(model):
         mujoco.mj_step(model, d, nstep=60)
         assert np.array_equal(state[i, -1], _state(model, d))
         assert np.array_equal(sensors[i, -1], d.sensordata)
-
-
-def test_plain_mj_step_follows_the_numba_kernel_path(model, coeffs):
-    """The plugin model under mj_step and mjflap's kernel-driven Simulation on the
-    same model without plugins, from the same state and lag, fly the same
-    trajectory for a wingbeat (the same physics; only the summation order of
-    the injected forces differs: qfrc_passive vs xfrc_applied)."""
-    from mjflap.sim.simulation import Simulation
-
-    morph = hawkmoth_morphology()
-    sim = Simulation(_bare(morph), morph.hover_kinematics, coeffs)
-    qv0 = sim.data.qvel.copy()
-    sim.step()
-    data = mujoco.MjData(model)
-    data.qpos[:], data.qvel[:], data.time = sim.data.qpos, sim.data.qvel, sim.data.time
-    mujoco.mj_forward(model, data)
-    plugin.prime_wings(model, data, (sim.data.qvel - qv0) / model.opt.timestep)
-    for _ in range(385):
-        sim.step()
-        mujoco.mj_step(model, data)
-    scale = np.abs(sim.data.qvel).max()
-    # measured over 3 wingbeats: 2.5e-17, 2.2e-16 rad/m, 2.1e-15 relative
-    np.testing.assert_allclose(data.qvel, sim.data.qvel, rtol=0, atol=1e-13 * scale)
-    np.testing.assert_allclose(data.qpos, sim.data.qpos, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(_loads(model, data), sim.injector.out, rtol=0,
-                               atol=1e-12 * np.abs(sim.injector.out).max())

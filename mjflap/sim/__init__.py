@@ -26,10 +26,7 @@ Modules in data-path order (Nakata, Liu & Bomphrey 2015 for the equations):
   :func:`load_simulation`, the front door;
 * :mod:`mjflap.sim.trajectory` -- what a run records (:class:`Trajectory`,
   :class:`StepRecord`);
-* :mod:`mjflap.sim.libmujoco` -- the loaded libmujoco reached from compiled code;
-* :mod:`mjflap.sim.plugin` -- mjflap's MuJoCo engine plugins (``mjflap/plugin``):
-  loading, MJCF config, sensors, run-time wind and kinematics;
-* :mod:`mjflap.sim.attach` -- mjflap wings on any model (:func:`attach`).
+* :mod:`mjflap.sim.libmujoco` -- the loaded libmujoco reached from compiled code.
 
 The aerodynamics itself is :mod:`mjflap.core` (MuJoCo-free); this layer only
 feeds it MuJoCo's state and applies its loads.
