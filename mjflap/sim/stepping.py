@@ -4,13 +4,14 @@ The aerodynamics and the prescribed kinematics are MuJoCo engine plugins
 (:mod:`mjflap.plugin`), so a step of an mjflap insect is a plain ``mj_step``.
 :class:`ChunkStepper` advances an ``MjData`` by whole chunks of steps through
 :meth:`mujoco.batch.Batch.rollout` (MuJoCo's C loop, GIL released, one
-simulation on the calling thread), recording after every step the full
-physics state (time, qpos, qvel, act, plugin state), the controls and the
-sensors; the data then holds exactly what as many ``mj_step`` calls would
-have left in it (the batch's own ``MjData`` is copied back; tested bit for
-bit against ``mj_step``). Measured on the hawkmoth (``bench_step.py``): the
-chunk costs what ``mj_step(m, d, nstep=N)`` costs, a Python loop of
-``mj_step`` ~2.5 us more per step.
+simulation on the calling thread), recording after every step time, qpos,
+qvel and act, the controls and the sensors; the data then holds exactly what
+as many ``mj_step`` calls would have left in it (the batch's own ``MjData`` is
+copied back; tested bit for bit against ``mj_step``). Measured on the hawkmoth
+(``scripts/bench_step.py``, 2026-12-15, 2 shared cores): 5.5 us per recorded
+step against 4.8 us for ``mj_step(m, d, nstep=N)`` of the same model and
+3.8 us without the plugins; a Python loop of ``mj_step`` with its record,
+:meth:`mjflap.sim.Simulation.step`, 10 us.
 
 Failures never leave the data half-way: a chunk in which MuJoCo raises an
 error (``mju_error``, e.g. a stack overflow), raises a warning (e.g.
@@ -29,14 +30,18 @@ from mujoco import batch as mjbatch
 
 from mjflap.sim import plugin
 
-__all__ = ["FULL_STATE", "INTEGRATION_STATE", "ChunkStepper", "WingPlugins", "fill_rows",
+__all__ = ["FULL_STATE", "INTEGRATION_STATE", "RECORDED_STATE", "ChunkStepper", "WingPlugins",
+           "fill_rows",
            "warning_name"]
 
-#: what is recorded after each step: time, qpos, qvel, act, history, plugin state
+#: full physics state: time, qpos, qvel, act, history, plugin state (mujoco.rollout's)
 FULL_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+_S = mujoco.mjtState
+#: what a chunk records after each step: time, qpos, qvel, act
+RECORDED_STATE = int(_S.mjSTATE_TIME | _S.mjSTATE_QPOS | _S.mjSTATE_QVEL | _S.mjSTATE_ACT)
 #: what a chunk starts from (full physics + user inputs + warmstart)
 INTEGRATION_STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
-_RECORD = (FULL_STATE, "ctrl", "sensordata")
+_RECORD = (RECORDED_STATE, "ctrl", "sensordata")
 
 
 def warning_name(number: np.ndarray) -> str:
@@ -75,7 +80,7 @@ class ChunkStepper:
         self.model, self.data = model, data
         self._batch: mjbatch.Batch | None = None
         self._row = np.zeros(mujoco.mj_stateSize(model, INTEGRATION_STATE))
-        self.nstate = mujoco.mj_stateSize(model, FULL_STATE)
+        self.nstate = mujoco.mj_stateSize(model, RECORDED_STATE)
         self._cap = 0
         self._out: dict = {}
         #: why the last :meth:`rollout` returned None ("" after a good chunk)
@@ -89,7 +94,7 @@ class ChunkStepper:
         if n > self._cap:
             self._cap = max(n, 2 * self._cap, 256)
             m = self.model
-            self._out = {FULL_STATE: np.zeros((1, self._cap, self.nstate)),
+            self._out = {RECORDED_STATE: np.zeros((1, self._cap, self.nstate)),
                          "ctrl": np.zeros((1, self._cap, m.nu)),
                          "sensordata": np.zeros((1, self._cap, m.nsensordata))}
         return self._batch
@@ -105,8 +110,8 @@ class ChunkStepper:
         Returns
         -------
         (state, ctrl, sensordata) or None
-            After each step k: the full physics state (``mjSTATE_FULLPHYSICS``
-            order: time, qpos, qvel, act, ..., plugin state), the controls
+            After each step k: the state :data:`RECORDED_STATE` (time, qpos,
+            qvel, act; the plugin state stays in the data), the controls
             applied during it and the sensors computed in it (at the state
             before it, as ``mj_step`` leaves them), shapes (n, nstate),
             (n, nu), (n, nsensordata); views, valid until the next call. None
@@ -124,7 +129,7 @@ class ChunkStepper:
         except mjbatch.SimulationError as e:
             self.failure = f"MuJoCo error: {e}"
             return None
-        state, ctrl, sens = out[FULL_STATE][0], out["ctrl"][0], out["sensordata"][0]
+        state, ctrl, sens = out[RECORDED_STATE][0], out["ctrl"][0], out["sensordata"][0]
         why = warning_name(b.warning[0, :, 1])
         if why:
             self.failure = f"MuJoCo warning {why}"
