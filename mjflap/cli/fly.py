@@ -189,7 +189,7 @@ def _trimmed_simulation(args: argparse.Namespace, progress: Progress, trim_model
     model, geometry, cs = trim_model(args)  # the averaged trim of the model's morphology
     model = coefficient_model(args.model, cs)  # its wing plugins carrying --aero
     free_root(model, "--from-trim")  # a model without the free joint: say so first
-    averaged = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
+    averaged = progress.phase("averaged hover trim (the first run compiles kernels, a few s)",
                               lambda: trim(cs, geometry=geometry))
     model_bytes = Path(args.model or DEFAULT_MODEL_PATH).read_bytes()
     orbit, cache = progress.phase(
