@@ -705,6 +705,9 @@ def build_parser() -> argparse.ArgumentParser:
     from mjflap.cli.fly import FlyHooks, add_fly_parser
 
     add_fly_parser(sub, FlyHooks(add_log_arguments, flight_log, trim_model))  # mjflap.sim
+    from mjflap.cli.hover import add_hover_parser  # closed-loop hover (issue 13)
+
+    add_hover_parser(sub, FlyHooks(add_log_arguments, flight_log, trim_model))
     return p
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``mjflap`` command line (errors: :func:`mjflap.cli.checks.run_command`).

@@ -390,6 +390,29 @@ def _qacc_for_lag(qvel: np.ndarray, lag: np.ndarray, qacc: np.ndarray, dt: float
     return qacc
 
 
+def _recorded_changes(rec: FlightRecord) -> list[tuple[int, Callable]]:
+    """(step, change(sim)) of the kinematics and wind changes in ``commands.json``
+    (``mjflap hover``), in step order; none for a log without it."""
+    raw = rec.attachments.get("commands.json")
+    if raw is None:
+        return []
+    try:
+        events = json.loads(raw)["events"]
+        out = []
+        for e in events:
+            if "wind" in e:
+                out.append((int(e["step"]), lambda sim, w=tuple(e["wind"]): setattr(
+                    sim, "wind", w)))
+            else:
+                k = e["kinematics"]
+                r, left = kinematics_from_dict(k["right"]), kinematics_from_dict(k["left"])
+                out.append((int(e["step"]), lambda sim, r=r, left=left: sim.set_kinematics(
+                    r, left)))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"replay --verify: commands.json: unreadable ({exc})") from exc
+    return sorted(out, key=lambda p: p[0])
+
+
 def verify(rec: FlightRecord) -> dict:
     """Re-simulate the logged flight and compare it with the log; check the log is whole.
 
@@ -435,7 +458,11 @@ def verify(rec: FlightRecord) -> dict:
         else np.zeros(0, np.int64)
     ordered = bool(rows == 0 or (k[0] >= 0 and np.all(np.diff(k) > 0)))
     steps = int(k[-1]) * dec + 1 if rows and ordered else 0
-    sim.advance(steps)  # from data.time (the logged initial time), compiled when it can
+    for step, change in _recorded_changes(rec):  # commands of a controller (commands.json)
+        if step < steps:
+            sim.advance(step - sim.step_count)
+            change(sim)
+    sim.advance(steps - sim.step_count)  # from the logged initial time, compiled when it can
     traj = sim.trajectory()
     k = k if ordered else np.zeros(0, np.int64)
     k = k[k < len(traj.time[::dec])]

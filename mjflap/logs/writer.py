@@ -234,6 +234,7 @@ class FlightLog:
         self._error: BaseException | None = None
         self._scratch = mujoco.MjData(model)
         self._gathers: dict[tuple, tuple] = {}
+        self._late: list[tuple[str, str, bytes]] = []  # attach(): written at close
         self._ids()
 
     def _ids(self) -> None:
@@ -467,6 +468,8 @@ class FlightLog:
                                   "(the official schemas allow finite numbers only); no "
                                   "Foxglove message from this time on, the numeric "
                                   "channels hold every value"})
+                for name, media, data in self._late:
+                    self._writer.add_attachment(name, media, data)
                 self._writer.finish()
                 self._target.publish()
             except OSError as e:
@@ -675,6 +678,21 @@ class FlightLog:
         self._advance_row()
 
     # ---- encoding --------------------------------------------------------
+    def attach(self, name: str, media_type: str, data: bytes) -> None:
+        """Add an attachment written when the log is finished (e.g. ``commands.json``:
+        the kinematics and wind changes a replay re-applies, :func:`mjflap.logs.replay.verify`).
+
+        Parameters
+        ----------
+        name : str
+            Attachment name.
+        media_type : str
+            MIME type, e.g. ``"application/json"``.
+        data : bytes
+            Contents (a killed run's log lacks them).
+        """
+        self._late.append((str(name), str(media_type), bytes(data)))
+
     def flush(self) -> None:
         """Hand the buffered rows to the writer as one chunk.
 

@@ -58,6 +58,7 @@ from mjflap.errors import InputError, SimulationError
 from mjflap.sim.actuation import Actuation
 from mjflap.sim.injection import AeroInjector
 from mjflap.sim.kernel import (
+    F_WIND,
     N_OUT,
     O_FORCE,
     O_POWER,
@@ -195,8 +196,34 @@ class Simulation:
 
     @property
     def wind(self) -> np.ndarray:
-        """Uniform, steady air velocity, world frame [m/s] (a copy; set at construction)."""
+        """Uniform air velocity, world frame [m/s] (a copy; settable: from the next step on)."""
         return self.injector.wind.copy()
+
+    @wind.setter
+    def wind(self, wind: Sequence[float]) -> None:
+        w = np.asarray(wind, dtype=float)
+        if w.shape != (3,) or not np.all(np.isfinite(w)) or (self.injector.still and w.any()):
+            raise InputError(f"Simulation.wind: need 3 finite numbers [m/s], got {wind!r}")
+        self.injector.wind[:] = self.injector.kernel_args.fp[F_WIND:F_WIND + 3] = w
+
+    def set_kinematics(self, kinematics: WingKinematics | Actuation,
+                       kinematics_left: WingKinematics | None = None) -> None:
+        """Fly other wing kinematics from the next step on (phase f t of sim time goes on).
+
+        Parameters
+        ----------
+        kinematics : WingKinematics or Actuation
+            Right wing's (eq 2.1) or an :class:`Actuation` of :attr:`model` (built: ~33 ms).
+        kinematics_left : WingKinematics, optional
+            Left wing's (default the right's mirror image).
+        """
+        i, act = self.injector, (kinematics if isinstance(kinematics, Actuation) else
+                                 Actuation(self.model, kinematics, kinematics_left))
+        self.injector = AeroInjector(self.model, self.data, self.coeffs, wind=i.wind.copy(),
+                                     actuation=act, record_every=i.record_every, still=i.still)
+        self.injector.kernel_args.ws[:] = i.kernel_args.ws  # the lag state carries over
+        self.actuation, self.kinematics = act, act.kinematics[0]
+        self._bind()
 
     @property
     def record_every(self) -> int:

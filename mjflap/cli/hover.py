@@ -1,0 +1,195 @@
+"""``mjflap hover``: closed-loop hover on the periodic orbit (:mod:`mjflap.flight.control`).
+
+The orbit comes from the trim cache as for ``mjflap fly``; the LQR design
+(:func:`mjflap.flight.control.design_lqr`, ~1-2 s of MuJoCo wingbeats) is
+recomputed each run. A ``--log`` records every step (as ``fly``) plus
+``commands.json``: the kinematics and wind changes, which
+``mjflap replay --verify`` re-applies, and per wingbeat the controller's state
+and command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjflap.cli.checks import AERO_HELP, Outputs, Progress
+from mjflap.cli.fly import FlyHooks
+from mjflap.errors import InputError, SimulationError
+
+__all__ = ["add_hover_parser", "cmd_hover", "parse_gust"]
+
+
+def parse_gust(values: list[str] | None):
+    """``--gust U V W@T`` -> :class:`mjflap.flight.control.Gust` (or None).
+
+    Parameters
+    ----------
+    values : list of 3 str or None
+        ``U``, ``V``, ``W@T``: wind from time T on, MuJoCo world frame [m/s, s].
+
+    Returns
+    -------
+    Gust or None
+        The wind step.
+
+    Raises
+    ------
+    InputError
+        A malformed value.
+    """
+    from mjflap.flight.control import Gust
+
+    if not values:
+        return None
+    try:
+        w, at = values[2].split("@")
+        return Gust((float(values[0]), float(values[1]), float(w)), float(at))
+    except (ValueError, TypeError):
+        raise InputError(f"--gust expects U V W@T (m/s, s), e.g. 0 0.5 0@0.2, got "
+                         f"{' '.join(values)!r}") from None
+
+
+def _orbit(args: argparse.Namespace, progress: Progress, hooks: FlyHooks):
+    """The periodic hover orbit of --model/--aero (trim cache), as ``fly`` does."""
+    from mjflap.flight.body_state import free_root
+    from mjflap.flight.cache import cached_periodic_trim
+    from mjflap.flight.trim import trim
+    from mjflap.sim.model import DEFAULT_MODEL_PATH, load_model
+
+    model, geometry, cs = hooks.trim_model(args)
+    model = load_model() if model is None else model
+    free_root(model, "hover")
+    averaged = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
+                              lambda: trim(cs, geometry=geometry))
+    model_bytes = Path(args.model or DEFAULT_MODEL_PATH).read_bytes()
+    orbit, cache = progress.phase(
+        "periodic hover orbit (cached after the first solve, 4-22 s)",
+        lambda: cached_periodic_trim(cs, model, averaged, model_bytes,
+                                     use_cache=not args.no_cache))
+    if not orbit.converged:
+        raise SimulationError(f"hover: periodic trim did not converge ({orbit.reason})")
+    return orbit, cache
+
+
+def _commands_json(flight, design, log_rows: list[dict]) -> bytes:
+    """``commands.json`` of a hover log: events (what replay re-applies) and the
+    controller's state and command per wingbeat."""
+    from mjflap.flight.control import CONTROL_STATES, INPUTS
+    from mjflap.logs.metadata import kinematics_to_dict
+
+    events = []
+    for e in flight.events:
+        if "wind" in e:
+            events.append({"step": e["step"], "wind": e["wind"]})
+        else:
+            r, left = e["kinematics"]
+            events.append({"step": e["step"], "command": e["command"],
+                           "kinematics": {"right": kinematics_to_dict(r),
+                                          "left": kinematics_to_dict(left)}})
+    return json.dumps({"format": "mjflap-hover-commands", "version": 1,
+                       "inputs": list(INPUTS), "states": list(CONTROL_STATES),
+                       "gains": None if design is None else design.gain.tolist(),
+                       "events": events, "controller": log_rows}).encode()
+
+
+def cmd_hover(args: argparse.Namespace, hooks: FlyHooks) -> int:
+    """Closed-loop hover flight (``mjflap hover``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+    hooks : FlyHooks
+        The flight log and ``--model`` / ``--aero`` loading shared with ``fly``.
+
+    Returns
+    -------
+    int
+        0 (survived or not: the JSON says), or raises.
+    """
+    from mjflap.flight import control
+    from mjflap.flight.body_state import parse_perturbation
+
+    if not (isinstance(args.wingbeats, int) and args.wingbeats >= 1):
+        raise InputError(f"--wingbeats must be an integer >= 1, got {args.wingbeats!r}")
+    perturb = parse_perturbation(args.perturb or "")
+    gust = parse_gust(args.gust)
+    progress = Progress.of("hover", args)
+    orbit, cache = _orbit(args, progress, hooks)
+    design = None
+    if args.controller == "lqr":
+        design = progress.phase("LQR design on the linearised one-wingbeat map (~2 s)",
+                                lambda: control.design_lqr(orbit))
+    flight = control.HoverFlight(orbit, initial=perturb, gusts=[gust] if gust else [])
+    rows: list[dict] = []
+
+    def on_beat(k: int, z: np.ndarray, u: np.ndarray) -> None:
+        rows.append({"wingbeat": k, "step": flight.sim.step_count, "state": z.tolist(),
+                     "command": u.tolist()})
+
+    t0 = time.perf_counter()
+    progress.line(f"flying {args.wingbeats} wingbeats in closed loop ({args.controller})")
+    with hooks.flight_log(args, flight.sim) as log:
+        res = control.fly_hover(flight, None if design is None else design.gain,
+                                args.wingbeats, on_beat=on_beat)
+        if log is not None:
+            log.attach("commands.json", "application/json",
+                       _commands_json(flight, design, rows))
+    out = {"controller": args.controller, **res.to_dict(),
+           "perturbation": perturb, "gust": None if gust is None else
+           {"wind_m_s": list(gust.wind), "time_s": gust.time},
+           "coefficients": orbit.coeffs.name, "trim_cache": cache,
+           "hover_point_m": orbit.start.position.tolist(),
+           "wall_time_s": time.perf_counter() - t0}
+    out["controller_design"] = design.to_dict() if design is not None else None
+    out["gains"] = None if design is None else design.gain.tolist()
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print(f"hover ({args.controller}): {'survived' if res.survived else 'did not survive'}"
+              f" {len(res.commands)} of {args.wingbeats} wingbeats; position error RMS "
+              f"(last half) {out['position_error_rms_last_half_m']:.3g} m, attitude error "
+              f"max (last half) {out['attitude_error_max_last_half_deg']:.3g} deg"
+              + (f"; {res.reason}" if res.reason else ""))
+    return Outputs("hover").finish()
+
+
+def add_hover_parser(sub, hooks: FlyHooks) -> None:
+    """The ``hover`` subparser.
+
+    Parameters
+    ----------
+    sub : argparse subparsers action
+        Where to add it.
+    hooks : FlyHooks
+        The shared log arguments, flight log and model loading.
+    """
+    h = sub.add_parser("hover", help="closed-loop hover on the periodic orbit: LQR on the "
+                       "one-wingbeat map of the MuJoCo model")
+    h.add_argument("--controller", choices=("lqr", "none"), default="lqr",
+                   help="lqr (default): wingbeat-to-wingbeat LQR on stroke amplitude, mean "
+                   "stroke, amplitude difference, feathering bias and difference; none: "
+                   "open loop")
+    h.add_argument("--model", metavar="FILE", help="MJCF model file (default: the packaged "
+                   "hawkmoth)")
+    h.add_argument("--aero", default="bem", metavar="SET|FILE", help=AERO_HELP)
+    h.add_argument("--wingbeats", type=int, default=100, metavar="N",
+                   help="wingbeats to fly, an integer >= 1 (default 100)")
+    h.add_argument("--perturb", metavar="STATE=VALUE,...", help="body-state perturbation at "
+                   "release, e.g. u=0.05,p=1 (u w v m/s; q p r rad/s; theta phi rad)")
+    h.add_argument("--gust", nargs=3, metavar=("U", "V", "W@T"), help="a step of the wind to "
+                   "(U, V, W) m/s (world: x forward, y left, z up) at time T s, e.g. 0 0.5 0@0.2")
+    h.add_argument("--no-cache", action="store_true", help="solve the periodic orbit afresh "
+                   "(neither read nor write the trim cache)")
+    h.add_argument("--progress", action="store_true", help="phases on stderr even when it "
+                   "is not a terminal")
+    h.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    h.add_argument("--json", action="store_true", help="print the result as JSON")
+    hooks.log_arguments(h)  # --log FILE [--log-every N] (flight log block)
+    h.set_defaults(func=functools.partial(cmd_hover, hooks=hooks))
