@@ -44,11 +44,10 @@ neutral states; B by the same differences in each input. Design
 scaled states (:func:`~mjflap.flight.body_state.state_scale`, positions per
 wing length R, angles and inputs in rad).
 
-Flight (:class:`HoverFlight`): the orbit's simulation stepped one wingbeat
-at a time with :meth:`mjflap.sim.simulation.Simulation.advance` (the compiled
-path of ``mjflap fly``), the command set with
-:meth:`~mjflap.sim.simulation.Simulation.set_kinematics` at each phase 0 and
-gusts as steps of :attr:`~mjflap.sim.simulation.Simulation.wind`.
+Flight (:class:`HoverFlight`): the orbit's simulation stepped a wingbeat at a
+time (:meth:`~mjflap.sim.simulation.Simulation.advance`, the compiled path of
+``mjflap fly``), the command set at each phase 0 (``set_kinematics``), gusts
+as steps of :attr:`~mjflap.sim.simulation.Simulation.wind`.
 """
 
 from __future__ import annotations
@@ -74,9 +73,10 @@ from mjflap.flight.body_state import (
 from mjflap.flight.orbit import PeriodicTrim
 from mjflap.sim.actuation import Actuation
 
-__all__ = ["COMMAND_LIMITS", "CONTROL_STATES", "INPUTS", "SURVIVAL_RADIUS", "Gust",
-           "HoverDesign", "HoverFlight", "HoverResult", "command_kinematics", "design_lqr",
-           "fly_hover", "linearise", "measured_multipliers"]
+__all__ = ["COMMAND_LIMITS", "CONTROL_STATES", "INPUTS", "Q_DEFAULT", "R_DEFAULT",
+           "SURVIVAL_RADIUS", "Gust", "HoverDesign", "HoverFlight", "HoverResult",
+           "command_kinematics", "control_scale", "design_lqr", "fly_hover", "hover_orbit",
+           "linearise", "measured_multipliers"]
 
 INPUTS = ("amplitude", "mean_stroke", "amplitude_diff", "feather_bias", "feather_diff")
 #: Largest |command| per input [rad]; a larger one is limited to it and counted
@@ -125,10 +125,57 @@ def command_kinematics(base: WingKinematics, u: Sequence[float]
     return out[0], out[1]
 
 
-def _scales(orbit: PeriodicTrim) -> np.ndarray:
-    """(17,) factors making the control state dimensionless (module doc)."""
+def control_scale(orbit: PeriodicTrim) -> np.ndarray:
+    """Factors making the control state dimensionless (module doc).
+
+    Parameters
+    ----------
+    orbit : PeriodicTrim
+        The orbit (its frequency, stroke amplitude and wing length R).
+
+    Returns
+    -------
+    ndarray, shape (17,)
+        :func:`~mjflap.flight.body_state.state_scale` for the body states,
+        1/R for positions, 1 for the yaw and the previous command.
+    """
     r = wing_length(orbit.coeffs)
     return np.concatenate([orbit.scale, np.full(3, 1.0 / r), [1.0], np.ones(N_IN)])
+
+
+def hover_orbit(aero: str = "bem", *, use_cache: bool = True) -> PeriodicTrim:
+    """The periodic hover orbit of the packaged hawkmoth (trim cache, as ``mjflap fly``).
+
+    Parameters
+    ----------
+    aero : str, default "bem"
+        ``bem``, a built-in CIQSM set or a coefficient file.
+    use_cache : bool, default True
+        Read and write the on-disk trim cache (:mod:`mjflap.flight.cache`).
+
+    Returns
+    -------
+    PeriodicTrim
+        The converged orbit.
+
+    Raises
+    ------
+    SimulationError
+        The orbit did not converge.
+    """
+    from mjflap.core import coefficients
+    from mjflap.core.wing import hawkmoth_planform
+    from mjflap.flight.cache import cached_periodic_trim
+    from mjflap.flight.trim import trim
+    from mjflap.sim.model import DEFAULT_MODEL_PATH, air_properties, load_model
+
+    model = load_model()
+    cs = coefficients.load(aero, planform=hawkmoth_planform(), density=air_properties(model)[0])
+    orbit, _ = cached_periodic_trim(cs, model, trim(cs), DEFAULT_MODEL_PATH.read_bytes(),
+                                    use_cache=use_cache)
+    if not orbit.converged:
+        raise SimulationError(f"hover: the periodic trim did not converge ({orbit.reason})")
+    return orbit
 
 
 def _kinematics(orbit: PeriodicTrim) -> WingKinematics:
@@ -378,7 +425,7 @@ def design_lqr(orbit: PeriodicTrim, *, q: Sequence[float] | None = None,
     if qw.shape != (N_STATE,) or np.any(qw < 0) or np.any(rw <= 0) or not (
             np.all(np.isfinite(qw)) and np.all(np.isfinite(rw))):
         raise InputError(f"design_lqr: q needs {N_STATE} weights >= 0 and r 5 weights > 0")
-    s = _scales(orbit)
+    s = control_scale(orbit)
     a_s = s[:, None] * a / s[None, :]
     b_s = s[:, None] * b
     qm = np.diag(qw) + 1e-9 * np.eye(N_STATE)
@@ -477,7 +524,6 @@ class HoverFlight:
         self.gusts = sorted(((int(round(g.time / dt)), g) for g in gusts), key=lambda p: p[0])
         self.events: list[dict] = []
         self.saturated = 0
-        self.beat = 0
 
     def _actuation(self, u: np.ndarray) -> Actuation:
         key = tuple(float(v) for v in u)
@@ -507,22 +553,25 @@ class HoverFlight:
         Returns
         -------
         float
-            arccos((tr(R0^T R) - 1) / 2), R = R_Z(psi) R_X(theta) R_Y(phi).
+            Rotation angle of R0^T R, R = R_Z(psi) R_X(theta) R_Y(phi) (atan2 of
+            its axis and cosine parts: exact for small angles too).
         """
         z = self.state()
         th0 = self.orbit.start.body[3]
-        r = attitude_paper(z[11], th0 + z[3], z[7])
-        c = (np.trace(attitude_paper(0.0, th0, 0.0).T @ r) - 1.0) / 2.0
-        return float(math.acos(max(-1.0, min(1.0, c))))
+        m = attitude_paper(0.0, th0, 0.0).T @ attitude_paper(z[11], th0 + z[3], z[7])
+        axis = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]]) / 2.0
+        return float(math.atan2(np.linalg.norm(axis), (np.trace(m) - 1.0) / 2.0))
 
-    def step(self, u: Sequence[float]) -> np.ndarray:
-        """Fly one wingbeat with command ``u`` from phase 0.
+    def step(self, u: Sequence[float], steps: int | None = None) -> np.ndarray:
+        """Fly one wingbeat (or ``steps``) with command ``u`` from now (phase 0 in the loop).
 
         Parameters
         ----------
         u : sequence of 5 float
             Command (:data:`INPUTS`) [rad]; limited to :data:`COMMAND_LIMITS`
             (counted in :attr:`saturated`).
+        steps : int, optional
+            Simulation steps to fly (default one wingbeat, :attr:`steps`).
 
         Returns
         -------
@@ -547,7 +596,7 @@ class HoverFlight:
         sim.set_kinematics(act)
         self.events.append({"step": sim.step_count, "command": u.tolist(),
                             "kinematics": [act.kinematics[0], act.kinematics[1]]})
-        end = sim.step_count + self.steps
+        end = sim.step_count + (self.steps if steps is None else int(steps))
         while self.gusts and self.gusts[0][0] < end:
             k, g = self.gusts.pop(0)
             sim.advance(k - sim.step_count)
@@ -556,7 +605,6 @@ class HoverFlight:
         sim.advance(end - sim.step_count)
         sim.check()
         self.u_prev = u
-        self.beat += 1
         return self.state()
 
 
@@ -734,7 +782,7 @@ def measured_multipliers(orbit: PeriodicTrim, gain: np.ndarray | None, *,
     ndarray, shape (17,)
         Measured multipliers, largest first.
     """
-    s = _scales(orbit)
+    s = control_scale(orbit)
     z0, z1 = [], []
     for j in range(N_STATE):
         for sign in (1.0, -1.0):
