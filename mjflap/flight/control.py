@@ -193,7 +193,6 @@ class _Map:
         self.base = _kinematics(orbit)
         self._acts: dict[tuple, Actuation] = {}
         self.qadr, self.vadr = free_root(orbit.model, "hover control")
-        self.beats = 0
 
     def actuation(self, u: np.ndarray) -> Actuation:
         key = tuple(float(v) for v in u)
@@ -209,7 +208,6 @@ class _Map:
         sim.set_kinematics(self.actuation(u))
         sim.advance(o.steps_per_wingbeat)
         sim.check()
-        self.beats += 1
         x, pos, psi = state_of(sim.data.qpos, sim.data.qvel, self.qadr, self.vadr)
         return np.concatenate([x - o.start.body, pos - o.start.position, [psi]])
 
@@ -237,8 +235,7 @@ def linearise(orbit: PeriodicTrim, *, relative_step: float = 1e-4) -> tuple[np.n
     if not orbit.converged:
         raise InputError(f"hover control: the periodic trim did not converge ({orbit.reason})")
     if not (math.isfinite(relative_step) and 0 < relative_step < 0.1):
-        raise InputError(f"hover control: relative_step must be in (0, 0.1), got "
-                         f"{relative_step!r}")
+        raise InputError(f"hover control: relative_step must be in (0, 0.1): {relative_step!r}")
     pm = _Map(orbit)
     zero = np.zeros(N_IN)
     hx = relative_step / orbit.scale
@@ -512,7 +509,7 @@ class HoverFlight:
                                  cache=False)
         self.sim.keep_trajectory = False
         self.u_prev = z0[N_PHYS:].copy()
-        self._last: tuple[tuple, Actuation] | None = None
+        self._last = ((0.0,) * N_IN, self.sim.actuation)  # the zero command: the orbit's own
         if np.any(self.u_prev):
             self.sim.set_kinematics(self._actuation(self.u_prev))
         c, s = math.cos(z0[11]), math.sin(z0[11])
@@ -527,7 +524,7 @@ class HoverFlight:
 
     def _actuation(self, u: np.ndarray) -> Actuation:
         key = tuple(float(v) for v in u)
-        if self._last is None or self._last[0] != key:
+        if self._last[0] != key:
             self._last = (key, Actuation(self.sim.model, *command_kinematics(self.base, u)))
         return self._last[1]
 
@@ -758,7 +755,8 @@ def fly_hover(flight: HoverFlight, gain: np.ndarray | None, wingbeats: int, *,
 
 
 def measured_multipliers(orbit: PeriodicTrim, gain: np.ndarray | None, *,
-                         relative_step: float = 1e-4, wingbeats: int = 2) -> np.ndarray:
+                         relative_step: float = 1e-4, wingbeats: int = 2,
+                         central: bool = True) -> np.ndarray:
     """Closed-loop multipliers measured from the nonlinear simulation.
 
     Flies the closed loop (:func:`fly_hover`) from +-h e_j in each of the 17
@@ -776,6 +774,8 @@ def measured_multipliers(orbit: PeriodicTrim, gain: np.ndarray | None, *,
         Perturbation size, scaled units.
     wingbeats : int, default 2
         Wingbeats per flight.
+    central : bool, default True
+        Fly from +h and -h (else +h only: half the flights).
 
     Returns
     -------
@@ -785,7 +785,7 @@ def measured_multipliers(orbit: PeriodicTrim, gain: np.ndarray | None, *,
     s = control_scale(orbit)
     z0, z1 = [], []
     for j in range(N_STATE):
-        for sign in (1.0, -1.0):
+        for sign in (1.0, -1.0) if central else (1.0,):
             e = np.zeros(N_STATE)
             e[j] = sign * relative_step / s[j]
             res = fly_hover(HoverFlight(orbit, initial=e, record_every=orbit.steps_per_wingbeat),

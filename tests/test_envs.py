@@ -1,0 +1,74 @@
+"""The Gymnasium environment mjflap/Hover-v0 (mjflap.envs).
+
+Gymnasium's own env checker, determinism under a seed, the vectorised form,
+the same compiled per-step path as ``mjflap fly``, and the LQR policy
+holding the hover where the zero action lets it go.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+import mjflap.envs as envs  # noqa: E402  (after the optional-dependency skip)
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gymnasium.make(envs.ENV_ID, max_wingbeats=10)
+    yield e
+    e.close()
+
+
+def test_registered_and_passes_the_env_checker(env):
+    from gymnasium.utils.env_checker import check_env
+
+    assert envs.ENV_ID in gymnasium.registry
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the unbounded observation Box
+        check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_deterministic_under_a_seed(env):
+    def episode(seed):
+        obs, _ = env.reset(seed=seed)
+        rows = [obs]
+        for a in (np.full(5, 0.1), np.full(5, -0.1), np.zeros(5)):
+            obs, r, *_ = env.step(a)
+            rows.append(np.append(obs, r))
+        return rows
+
+    a, b, c = episode(7), episode(7), episode(8)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_runs_on_the_compiled_path_of_fly(env):
+    env.reset(seed=0)
+    sim = env.unwrapped.flight.sim
+    from mjflap.sim.simulation import Simulation
+
+    assert isinstance(sim, Simulation) and sim.fast_path() == ""
+
+
+def test_lqr_policy_holds_the_hover_and_the_vector_form():
+    venv = envs.make_vector(2, max_wingbeats=40, initial_scale=0.01)
+    policy = envs.lqr_policy(venv.envs[0])
+    lost = {}
+    for name, pol in (("lqr", policy), ("zero", lambda o: np.zeros((o.shape[0], 5)))):
+        obs, _ = venv.reset(seed=3)
+        assert obs.shape == (2, 19)
+        ended = np.zeros(2, bool)
+        for _ in range(30):
+            obs, reward, term, trunc, info = venv.step(pol(obs))
+            assert reward.shape == (2,)
+            ended |= term
+        lost[name] = ended
+        if name == "lqr":
+            assert np.all(info["position_error_m"] < 0.01)
+    venv.close()
+    assert not lost["lqr"].any() and lost["zero"].all()  # open loop: the roll divergence
