@@ -136,11 +136,20 @@ def test_hover_log_replays_bit_identically(tmp_path):
     assert main(["hover", "--wingbeats", "3", "--perturb", "p=0.5", "--gust", "0", "0.3",
                  "0@0.05", "--log", str(log), "--no-progress", "--json"]) == 0
     rec = read_log(log)
-    commands = json.loads(rec.attachments["commands.json"])
-    assert len([e for e in commands["events"] if "kinematics" in e]) == 3
-    assert len(commands["controller"]) == 3
+    events = [json.loads(m) for _, m in rec.json_messages["/mjflap/commands"]]
+    assert [("kinematics" in e, "wind" in e) for e in events] == [
+        (True, False), (True, False), (False, True), (True, False)]  # gust at 0.05 s
+    rows = [json.loads(m) for _, m in rec.json_messages["/mjflap/controller"]]
+    assert [r["wingbeat"] for r in rows] == [0, 1, 2]
+    assert rows[0]["state"]["p"] == pytest.approx(0.5, rel=1e-9)
+    from mcap.reader import make_reader  # the independent reader sees the same channels
+
+    with open(log, "rb") as fh:
+        topics = [ch.topic for _, ch, _ in make_reader(fh).iter_messages(
+            topics=["/mjflap/commands", "/mjflap/controller"])]
+    assert topics.count("/mjflap/commands") == 4 and topics.count("/mjflap/controller") == 3
     out = verify(rec)
     assert out["identical"] and out["ok"], out["problems"]
     # without the recorded commands the replay is not the flight
-    rec.attachments.pop("commands.json")
+    rec.json_messages.pop("/mjflap/commands")
     assert not verify(rec)["identical"]

@@ -3,9 +3,9 @@
 The orbit comes from the trim cache as for ``mjflap fly``; the LQR design
 (:func:`mjflap.flight.control.design_lqr`, ~1-2 s of MuJoCo wingbeats) is
 recomputed each run. A ``--log`` records every step (as ``fly``) plus
-``commands.json``: the kinematics and wind changes, which
-``mjflap replay --verify`` re-applies, and per wingbeat the controller's state
-and command.
+the JSON channels ``/mjflap/commands`` (the kinematics and wind changes, which
+``mjflap replay --verify`` re-applies), ``/mjflap/controller`` (per wingbeat
+the controller's state and command) and ``/mjflap/controller/design``.
 """
 
 from __future__ import annotations
@@ -77,25 +77,44 @@ def _orbit(args: argparse.Namespace, progress: Progress, hooks: FlyHooks):
     return orbit, cache
 
 
-def _commands_json(flight, design, log_rows: list[dict]) -> bytes:
-    """``commands.json`` of a hover log: events (what replay re-applies) and the
-    controller's state and command per wingbeat."""
-    from mjflap.flight.control import CONTROL_STATES, INPUTS
-    from mjflap.logs.metadata import kinematics_to_dict
+class _Publisher:
+    """Logs the controller on JSON channels of the flight log: ``/mjflap/commands``
+    (every kinematics and wind change, what ``replay --verify`` re-applies),
+    ``/mjflap/controller`` (per wingbeat the state and the command) and
+    ``/mjflap/controller/design`` (gains, at t = 0)."""
 
-    events = []
-    for e in flight.events:
-        if "wind" in e:
-            events.append({"step": e["step"], "wind": e["wind"]})
-        else:
-            r, left = e["kinematics"]
-            events.append({"step": e["step"], "command": e["command"],
-                           "kinematics": {"right": kinematics_to_dict(r),
-                                          "left": kinematics_to_dict(left)}})
-    return json.dumps({"format": "mjflap-hover-commands", "version": 1,
-                       "inputs": list(INPUTS), "states": list(CONTROL_STATES),
-                       "gains": None if design is None else design.gain.tolist(),
-                       "events": events, "controller": log_rows}).encode()
+    def __init__(self, log, flight, design) -> None:
+        from mjflap.flight.control import CONTROL_STATES, INPUTS
+
+        self.log, self.flight, self.done = log, flight, 0
+        self.names = (CONTROL_STATES, INPUTS)
+        self.dt = float(flight.sim.model.opt.timestep)
+        log.publish("/mjflap/controller/design", 0.0, {
+            "type": "none" if design is None else "lqr", "inputs": list(INPUTS),
+            "states": list(CONTROL_STATES), "input_units": "rad",
+            "gains": None if design is None else design.gain.tolist()})
+
+    def events(self) -> None:
+        from mjflap.logs.metadata import kinematics_to_dict
+
+        for e in self.flight.events[self.done:]:
+            msg = {"step": e["step"]}
+            if "wind" in e:
+                msg["wind"] = e["wind"]
+            else:
+                r, left = e["kinematics"]
+                msg |= {"command": e["command"], "kinematics": {
+                    "right": kinematics_to_dict(r), "left": kinematics_to_dict(left)}}
+            self.log.publish("/mjflap/commands", e["step"] * self.dt, msg)
+        self.done = len(self.flight.events)
+
+    def __call__(self, k: int, z: np.ndarray, u: np.ndarray) -> None:
+        self.events()
+        step = self.flight.sim.step_count
+        self.log.publish("/mjflap/controller", step * self.dt, {
+            "wingbeat": k, "step": step,
+            "state": dict(zip(self.names[0], z.tolist(), strict=True)),
+            "command": dict(zip(self.names[1], u.tolist(), strict=True))})
 
 
 def cmd_hover(args: argparse.Namespace, hooks: FlyHooks) -> int:
@@ -127,20 +146,14 @@ def cmd_hover(args: argparse.Namespace, hooks: FlyHooks) -> int:
         design = progress.phase("LQR design on the linearised one-wingbeat map (~2 s)",
                                 lambda: control.design_lqr(orbit))
     flight = control.HoverFlight(orbit, initial=perturb, gusts=[gust] if gust else [])
-    rows: list[dict] = []
-
-    def on_beat(k: int, z: np.ndarray, u: np.ndarray) -> None:
-        rows.append({"wingbeat": k, "step": flight.sim.step_count, "state": z.tolist(),
-                     "command": u.tolist()})
-
     t0 = time.perf_counter()
     progress.line(f"flying {args.wingbeats} wingbeats in closed loop ({args.controller})")
     with hooks.flight_log(args, flight.sim) as log:
+        pub = None if log is None else _Publisher(log, flight, design)
         res = control.fly_hover(flight, None if design is None else design.gain,
-                                args.wingbeats, on_beat=on_beat)
-        if log is not None:
-            log.attach("commands.json", "application/json",
-                       _commands_json(flight, design, rows))
+                                args.wingbeats, on_beat=pub)
+        if pub is not None:
+            pub.events()  # the last wingbeat's
     out = {"controller": args.controller, **res.to_dict(),
            "perturbation": perturb, "gust": None if gust is None else
            {"wind_m_s": list(gust.wind), "time_s": gust.time},

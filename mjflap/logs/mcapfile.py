@@ -287,6 +287,32 @@ class McapWriter:
         self.start_time = t_lo if self.start_time is None else min(self.start_time, t_lo)
         self.end_time = max(self.end_time, t_hi)
 
+    def write_messages(self, messages: list[tuple[int, int, int, bytes]]) -> None:
+        """Write messages of any encoding as one chunk with its message indexes.
+
+        Parameters
+        ----------
+        messages : list of (int, int, int, bytes)
+            (channel id, sequence, log time [ns], data), in time order (e.g.
+            the JSON controller channels of ``mjflap hover``).
+        """
+        if not messages:
+            return
+        recs, index = bytearray(), {}
+        for cid, seq, t, data in messages:
+            index.setdefault(cid, []).append((t, len(recs)))
+            recs += struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(data), cid, seq, t, t)
+            recs += data
+        idx, layout = bytearray(), {}
+        for cid, rows in index.items():
+            layout[cid] = (len(idx), len(rows))
+            idx += struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + 16 * len(rows), cid,
+                               16 * len(rows))
+            idx += b"".join(struct.pack("<QQ", t, o) for t, o in rows)
+        buf = np.frombuffer(bytes(CHUNK_HEADER_SIZE) + bytes(recs) + bytes(idx), np.uint8).copy()
+        end = CHUNK_HEADER_SIZE + len(recs)
+        self.write_chunk(buf, end, end + len(idx), messages[0][2], messages[-1][2], layout)
+
     def finish(self) -> None:
         """Write the data end, summary (schemas, channels, statistics, indexes),
         summary offsets, footer and closing magic; then flush (idempotent)."""

@@ -391,13 +391,10 @@ def _qacc_for_lag(qvel: np.ndarray, lag: np.ndarray, qacc: np.ndarray, dt: float
 
 
 def _recorded_changes(rec: FlightRecord) -> list[tuple[int, Callable]]:
-    """(step, change(sim)) of the kinematics and wind changes in ``commands.json``
+    """(step, change(sim)) of the kinematics and wind changes on ``/mjflap/commands``
     (``mjflap hover``), in step order; none for a log without it."""
-    raw = rec.attachments.get("commands.json")
-    if raw is None:
-        return []
     try:
-        events = json.loads(raw)["events"]
+        events = [json.loads(m) for _, m in rec.json_messages.get("/mjflap/commands", [])]
         out = []
         for e in events:
             if "wind" in e:
@@ -409,7 +406,7 @@ def _recorded_changes(rec: FlightRecord) -> list[tuple[int, Callable]]:
                 out.append((int(e["step"]), lambda sim, r=r, left=left: sim.set_kinematics(
                     r, left)))
     except (ValueError, KeyError, TypeError) as exc:
-        raise InputError(f"replay --verify: commands.json: unreadable ({exc})") from exc
+        raise InputError(f"replay --verify: /mjflap/commands: unreadable ({exc})") from exc
     return sorted(out, key=lambda p: p[0])
 
 
@@ -458,7 +455,7 @@ def verify(rec: FlightRecord) -> dict:
         else np.zeros(0, np.int64)
     ordered = bool(rows == 0 or (k[0] >= 0 and np.all(np.diff(k) > 0)))
     steps = int(k[-1]) * dec + 1 if rows and ordered else 0
-    for step, change in _recorded_changes(rec):  # commands of a controller (commands.json)
+    for step, change in _recorded_changes(rec):  # a controller's commands (mjflap hover)
         if step < steps:
             sim.advance(step - sim.step_count)
             change(sim)

@@ -234,7 +234,7 @@ class FlightLog:
         self._error: BaseException | None = None
         self._scratch = mujoco.MjData(model)
         self._gathers: dict[tuple, tuple] = {}
-        self._late: list[tuple[str, str, bytes]] = []  # attach(): written at close
+        self._msgs, self._extra = [], {}  # publish(): JSON messages, their channel ids
         self._ids()
 
     def _ids(self) -> None:
@@ -468,8 +468,6 @@ class FlightLog:
                                   "(the official schemas allow finite numbers only); no "
                                   "Foxglove message from this time on, the numeric "
                                   "channels hold every value"})
-                for name, media, data in self._late:
-                    self._writer.add_attachment(name, media, data)
                 self._writer.finish()
                 self._target.publish()
             except OSError as e:
@@ -678,20 +676,19 @@ class FlightLog:
         self._advance_row()
 
     # ---- encoding --------------------------------------------------------
-    def attach(self, name: str, media_type: str, data: bytes) -> None:
-        """Add an attachment written when the log is finished (e.g. ``commands.json``:
-        the kinematics and wind changes a replay re-applies, :func:`mjflap.logs.replay.verify`).
+    def publish(self, topic: str, time: float, message: dict) -> None:
+        """Log a JSON message (e.g. a controller's state and command) with the next chunk.
 
         Parameters
         ----------
-        name : str
-            Attachment name.
-        media_type : str
-            MIME type, e.g. ``"application/json"``.
-        data : bytes
-            Contents (a killed run's log lacks them).
+        topic : str
+            JSON channel, created on first use (e.g. ``/mjflap/commands``).
+        time : float
+            Simulated time of the message [s].
+        message : dict
+            JSON-ready contents (floats as reprs: exact).
         """
-        self._late.append((str(name), str(media_type), bytes(data)))
+        self._msgs.append((str(topic), int(round(time * 1e9)), json.dumps(message).encode()))
 
     def flush(self) -> None:
         """Hand the buffered rows to the writer as one chunk.
@@ -700,22 +697,26 @@ class FlightLog:
         previous chunk is on disk first.
         """
         n = self._n
-        if n == 0 or self._writer is None:
+        if self._writer is None:
             return
-        self._n = 0
-        rows = self._buf[:n]
-        if self._queue is not None:  # the worker owns this buffer now
-            if self._spare is None:
-                self._spare = np.zeros_like(self._buf)
-            self._spare, self._buf = self._buf, self._spare
-        self._hand_over(rows, self._layout)
+        if n:
+            self._n = 0
+            rows = self._buf[:n]
+            if self._queue is not None:  # the worker owns this buffer now
+                if self._spare is None:
+                    self._spare = np.zeros_like(self._buf)
+                self._spare, self._buf = self._buf, self._spare
+            self._hand_over(rows, self._layout)
+        if self._msgs:  # published JSON messages: one chunk after the rows
+            msgs, self._msgs = self._msgs, []
+            self._hand_over(msgs, None)
 
     def _hand_over(self, rows: np.ndarray, layout: dict[str, slice]) -> None:
         """Give logged rows to the writer (this thread or the worker)."""
         self._raise_worker_error()
         k0 = self.steps_logged
-        self.steps_logged += len(rows)
-        gather = self._gather(layout)
+        self.steps_logged += len(rows) if layout else 0
+        gather = self._gather(layout) if layout else None
         if self._queue is None:
             if self._failed:
                 return
@@ -752,7 +753,19 @@ class FlightLog:
     def _write_block(self, rows: np.ndarray, gather: tuple, layout: dict[str, slice],
                      k0: int) -> None:
         """Encode logged rows k0.. as one chunk (compiled, GIL released) and
-        write it."""
+        write it; published JSON messages (``layout`` None) as a chunk of their own."""
+        if layout is None:
+            w = self._writer
+            for topic, _, _ in rows:
+                if topic not in self._extra:
+                    sid = w.add_schema(topic, "jsonschema", b'{"type": "object"}')
+                    self._extra[topic] = [w.add_channel(topic, "json", sid), 0]
+            out = []
+            for topic, t, data in rows:
+                ch = self._extra[topic]
+                ch[1] += 1  # the channel's sequence number
+                out.append((ch[0], ch[1], t, data))
+            return w.write_messages(out)
         gsrc, gconst, nf = gather
         n = len(rows)
         nc = len(nf)
