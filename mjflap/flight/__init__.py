@@ -19,6 +19,8 @@ The layer above the MuJoCo simulation (:mod:`mjflap.sim`), in data-path order
 * :mod:`mjflap.flight.stability` -- cycle-averaged stability derivatives and
   the longitudinal/lateral state matrices and modes (:func:`averaged_stability`;
   :func:`with_floquet` adds the Floquet analysis).
+* :mod:`mjflap.flight.control` -- closed-loop hover: discrete LQR on the
+  linearised one-wingbeat map (:func:`design_lqr`, :func:`fly_hover`).
 * :mod:`mjflap.flight.optimize` -- power-optimal hover kinematics of the
   paper's §4: eq 4.1 (cosine stroke, three-harmonic feathering) minimising the
   cycle-averaged power (eq 2.14) under the §4 constraints (:func:`optimize`).
@@ -53,6 +55,11 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "FloquetResult": "mjflap.flight.floquet",
     "Flight": "mjflap.flight.floquet",
     "fly": "mjflap.flight.floquet",
+    # closed-loop hover: LQR on the one-wingbeat map (issue 13)
+    "HoverDesign": "mjflap.flight.control",
+    "HoverFlight": "mjflap.flight.control",
+    "design_lqr": "mjflap.flight.control",
+    "fly_hover": "mjflap.flight.control",
     # cycle-averaged stability
     "averaged_stability": "mjflap.flight.stability",
     "StabilityResult": "mjflap.flight.stability",

@@ -55,7 +55,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
@@ -661,7 +661,6 @@ class HoverResult:
     wingbeats: int
     saturated_wingbeats: int
     wall_time_s: float
-    extra: dict = field(default_factory=dict)
 
     @property
     def position_error(self) -> np.ndarray:
@@ -699,7 +698,7 @@ class HoverResult:
                 "final_state": dict(zip(CONTROL_STATES, self.states[-1].tolist(), strict=True)),
                 "samples": "at each wingbeat's phase 0 (the orbit's own within-wingbeat "
                            "motion is not an error)",
-                "wall_time_s": self.wall_time_s, **self.extra}
+                "wall_time_s": self.wall_time_s}
 
 
 def fly_hover(flight: HoverFlight, gain: np.ndarray | None, wingbeats: int, *,
