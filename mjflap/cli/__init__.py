@@ -743,6 +743,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_parser(sub)  # mjflap.batch
     add_montecarlo_parser(sub)  # mjflap.batch
+    from mjflap.cli.hover import add_hover_parser  # closed-loop hover (issue 13)
+
+    add_hover_parser(sub, FlyHooks(add_log_arguments, flight_log, trim_model))
     return p
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``mjflap`` command line (errors: :func:`mjflap.cli.checks.run_command`).
