@@ -338,14 +338,29 @@ class Progress:
         sys.stderr.flush()
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help lines wrapped at spaces only: a set name such as ``ciqsm-hawkmoth-uvlm``
+    stays whole (argparse's default also breaks at hyphens)."""
+
+    def _split_lines(self, text, width):
+        import textwrap
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with one-line errors: ``mjflap <command>: <problem>``, exit 2.
+
+    Help lines break at spaces only (coefficient-set names stay whole).
 
     Parameters
     ----------
     *args, **kwargs
         As for :class:`argparse.ArgumentParser`.
     """
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         """Print ``message`` as one line and exit 2.

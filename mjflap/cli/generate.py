@@ -108,7 +108,8 @@ def add_generate_parser(sub) -> None:
         "generate", help="write plain-format hawkmoth cases with the PteraSoftware UVLM "
         "(attached flow, mid-fidelity)",
         description="FAMILY: paper29 (the 29 cases of Nakata et al. 2015 §2.3) or a JSON / "
-        "TOML family file of HoverParameters values. Finished cases (same kinematics, "
+        "TOML family file of hover-kinematics parameters (frequency, stroke_amplitude, "
+        "midstroke_aoa, ...). Finished cases (same kinematics, "
         "resolution and solver version) are skipped: a stopped run resumes.")
     g.add_argument("family", metavar="FAMILY", help="paper29 or a family file (.json, .toml)")
     g.add_argument("--resolution", default="coarse", choices=list(RESOLUTIONS),
