@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -214,7 +215,12 @@ def test_table_round_trips_through_save_plain_and_coefficient_files(tmp_path):
 def test_coefficient_files_without_a_table_load_as_before():
     from mjflap.core.coefficients import builtin_names, load
 
-    for name in builtin_names():
+    for name in set(builtin_names()) - {"ciqsm-hawkmoth-uvlm"}:
         cs = load(name)
         assert cs.planform.table is None
         assert "table" not in cs.to_dict()["planform"]
+    # the set fitted on the generated family carries the wing the solver meshed
+    uvlm = load("ciqsm-hawkmoth-uvlm").to_dict()["planform"]["table"]
+    case = json.loads((Path(__file__).resolve().parents[1] / "mjflap" / "data" / "uvlm"
+                       / "paper29" / "base.json").read_text())["planform"]
+    np.testing.assert_allclose(uvlm["chord_m"], case["chord_m"], rtol=1e-12)
