@@ -1,6 +1,6 @@
 """Many hawkmoths in one ``mujoco.rollout``: thread speedup, and parallel == serial exactly.
 
-    python scripts/bench_rollout.py [--json] [--batch 16] [--wingbeats 1] [--repeat 3]
+    python scripts/bench_rollout.py [--json] [--batch 16] [--wingbeats 10] [--repeat 3]
                                     [--quick]
 
 The packaged hawkmoth (its aerodynamics and kinematics are MuJoCo engine
@@ -89,7 +89,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     ap.add_argument("--batch", type=int, default=16, help="hawkmoths (default 16)")
-    ap.add_argument("--wingbeats", type=float, default=1.0, help="flown by each (default 1)")
+    # 10 wingbeats x 16 moths is ~0.4 s of stepping: at 1 wingbeat (35 ms) the
+    # rollout's per-call thread start-up dominated and the speedup read ~1.0
+    ap.add_argument("--wingbeats", type=float, default=10.0,
+                    help="flown by each (default 10)")
     ap.add_argument("--threads", type=int, default=2, help="threads of the parallel rollout")
     ap.add_argument("--repeat", type=int, default=3, help="timed repeats (best is kept)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
