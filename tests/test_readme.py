@@ -28,6 +28,9 @@ def test_readme_example_runs(index, tmp_path):
     if "FlightLog" in BLOCKS[index]:
         assert "replay identical: True" in out.stdout
         assert (tmp_path / "flight.mcap").stat().st_size > 0
+    if "fly_hover" in BLOCKS[index]:
+        # the closed-loop section: the 0.5 m/s side gust is survived
+        assert out.stdout.strip().splitlines()[-1] == "True"
     if "validate" in BLOCKS[index]:
         # the README's validation table: housefly 129.76 -> 120.00
         assert "ciqsm: vertical force error -0.67%, power error +1.18%, force PCC 0.967" \
