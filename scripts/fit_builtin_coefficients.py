@@ -21,11 +21,14 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from mjflap.cases.families import paper29
 from mjflap.cases.fitting import fit_cases
 from mjflap.cases.plain import load_plain
 from mjflap.cases.uvlm import ROUGHNESS_LIMIT, lift_roughness
 from mjflap.cases.wabbit import builtin_case
+from mjflap.flight.optimize import FIT_RANGE_KEY, PARAMETER_NAMES, eq41_projection
 
 SHIPPED = Path(__file__).resolve().parents[1] / "mjflap" / "data" / "coefficients"
 BUMBLEBEE = "bumblebee_forward"
@@ -64,6 +67,37 @@ def uvlm_family(name: str) -> tuple[list[Path], dict[str, float]]:
     return [p for p in paths if p.stem not in left_out], left_out
 
 
+def _training_range(paths: list[Path]) -> dict:
+    """The kinematic range of the fitted cases, for the optimiser (section 4).
+
+    Each case's own angle columns (CSV, the closing row of the periodic record
+    dropped) are projected onto eq 4.1 (mjflap.flight.optimize.eq41_projection);
+    the range is the per-parameter [min, max] over the cases. The cases' own
+    hover parameters (their JSON ``meta.parameters``) are recorded beside it.
+    """
+    proj, hover = [], []
+    for p in paths:
+        meta = json.loads(p.read_text())
+        cols = np.genfromtxt(p.with_suffix(".csv"), delimiter=",", names=True)[:-1]
+        proj.append(eq41_projection(cols["time_s"], cols["right_phi_rad"],
+                                    cols["right_alpha_rad"], meta["frequency_hz"]))
+        hover.append(meta["meta"]["parameters"])
+    return {
+        "range": {k: [min(q[k] for q in proj), max(q[k] for q in proj)]
+                  for k in PARAMETER_NAMES},
+        "hover_parameters_range": {k: [min(h[k] for h in hover), max(h[k] for h in hover)]
+                                   for k in hover[0]},
+        "projection_residual_max_rad": {
+            "phi": max(q["phi_residual_rms"] for q in proj),
+            "alpha": max(q["alpha_residual_rms"] for q in proj)},
+        "method": "per-parameter [min, max] over the fitted cases of their eq 4.1 "
+                  "projection (mjflap.flight.optimize.eq41_projection of each case's "
+                  "right-wing phi and alpha columns; rad, Hz; Table 2 convention)",
+        "not_in_eq41": "the cases' stroke plane is tilted and they have an elevation "
+                       "oscillation (hover_parameters_range); eq 4.1 has neither",
+    }
+
+
 def _uvlm_fit(name: str):
     """Fit a set to its packaged UVLM family; provenance from the cases' own JSON."""
     fam, _ = UVLM_SETS[name]
@@ -82,7 +116,8 @@ def _uvlm_fit(name: str):
                                  f"{ROUGHNESS_LIMIT} (mjflap.cases.uvlm.lift_roughness)"},
                              "cycle_to_cycle_max": {
                                  "lift": max(s["lift_change"] for s in stats),
-                                 "power": max(s["power_change"] for s in stats)}})
+                                 "power": max(s["power_change"] for s in stats)},
+                             FIT_RANGE_KEY: _training_range(paths)})
 
 
 def fitted_text(name: str) -> str:

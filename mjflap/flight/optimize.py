@@ -60,10 +60,10 @@ from mjflap.core.coefficients import CoefficientSet
 from mjflap.core.kinematics import TABLE2, KinematicState, WingKinematics, eq41_kinematics
 from mjflap.errors import InputError
 
-__all__ = ["AMPLITUDE_LIMIT", "BOUNDS", "CONSTRAINT_TOLERANCE", "HORIZONTAL_LIMIT", "PAPER_MASS",
-           "PARAMETER_NAMES", "PENALTY", "OptimizationResult", "Performance",
-           "eq41_state", "kinematics_of", "optimize", "performance", "stderr_progress",
-           "table2_vector"]
+__all__ = ["AMPLITUDE_LIMIT", "BOUNDS", "CONSTRAINT_TOLERANCE", "FIT_RANGE_KEY", "HORIZONTAL_LIMIT",
+           "PAPER_MASS", "PARAMETER_NAMES", "PENALTY", "OptimizationResult", "Performance",
+           "eq41_projection", "eq41_state", "fit_range", "kinematics_of", "optimize",
+           "performance", "search_bounds", "stderr_progress", "table2_vector"]
 
 PARAMETER_NAMES = ("a_p", "a_f0", "a_f1", "a_f2", "a_f3", "b_f1", "b_f2", "b_f3", "f")
 _DEG = math.pi / 180.0
@@ -85,6 +85,9 @@ AMPLITUDE_LIMIT = 120 * _DEG
 PENALTY = 100.0
 #: tolerance on the constraints when judging the verified optimum
 CONSTRAINT_TOLERANCE = 1e-6
+#: key of a coefficient set's ``meta`` holding the eq 4.1 range of its training
+#: kinematics (written by scripts/fit_builtin_coefficients.py)
+FIT_RANGE_KEY = "eq41_fit_range"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -240,6 +243,133 @@ def table2_vector() -> np.ndarray:
     return np.array([TABLE2[k] for k in PARAMETER_NAMES])
 
 
+def eq41_projection(time: np.ndarray, phi: np.ndarray, alpha: np.ndarray,
+                    frequency: float) -> dict[str, float]:
+    """Eq 4.1 parameters of sampled wing kinematics (least-squares Fourier projection).
+
+    The inverse of :func:`kinematics_of` for kinematics that are not exactly of
+    the eq 4.1 form: the time origin is put where the fundamental of phi peaks,
+    a_p is that fundamental's amplitude, and a_f0..3, b_f1..3 are the Fourier
+    coefficients of alpha_4.1 = pi/2 - alpha (eq 2.1 -> Table 2 convention)
+    about that origin. The residuals (higher harmonics of phi, of alpha_4.1
+    beyond the third) are returned with them; elevation and the stroke-plane
+    angle have no eq 4.1 counterpart and are not seen.
+
+    Parameters
+    ----------
+    time : ndarray, shape (N,)
+        Sample times [s], a whole number of wingbeats (the closing row of a
+        periodic record left out).
+    phi, alpha : ndarray, shape (N,)
+        Positional and feathering angles of eq 2.1 [rad].
+    frequency : float
+        Wingbeat frequency f [Hz].
+
+    Returns
+    -------
+    dict of str to float
+        :data:`PARAMETER_NAMES` (rad, Hz), and ``phi_residual_rms`` and
+        ``alpha_residual_rms`` [rad] of the eq 4.1 form.
+    """
+    w = 2.0 * math.pi * frequency
+    t = np.asarray(time, float)
+
+    def basis(tt: np.ndarray, n: int) -> np.ndarray:
+        cols = [np.ones_like(tt)]
+        for i in range(1, n + 1):
+            cols += [np.cos(i * w * tt), np.sin(i * w * tt)]
+        return np.stack(cols, axis=1)
+
+    a = basis(t, 1)
+    cp, *_ = np.linalg.lstsq(a, np.asarray(phi, float), rcond=None)
+    a_p = math.hypot(cp[1], cp[2])
+    t0 = math.atan2(cp[2], cp[1]) / w  # phi fundamental = a_p cos(w (t - t0))
+    phi_res = np.asarray(phi, float) - cp[0] - a_p * np.cos(w * (t - t0))
+    alpha41 = math.pi / 2 - np.asarray(alpha, float)
+    b = basis(t - t0, 3)
+    ca, *_ = np.linalg.lstsq(b, alpha41, rcond=None)
+    out = {"a_p": a_p, "a_f0": float(ca[0]), "a_f1": float(ca[1]), "a_f2": float(ca[3]),
+           "a_f3": float(ca[5]), "b_f1": float(ca[2]), "b_f2": float(ca[4]),
+           "b_f3": float(ca[6]), "f": float(frequency)}
+    out["phi_residual_rms"] = float(np.sqrt(np.mean(phi_res**2)))
+    out["alpha_residual_rms"] = float(np.sqrt(np.mean((alpha41 - b @ ca) ** 2)))
+    return out
+
+
+def fit_range(coeffs: CoefficientSet) -> dict[str, tuple[float, float]] | None:
+    """The eq 4.1 range of a coefficient set's training kinematics, if it carries one.
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        A set whose ``meta[FIT_RANGE_KEY]["range"]`` maps each of
+        :data:`PARAMETER_NAMES` to ``[low, high]`` (rad, Hz).
+
+    Returns
+    -------
+    dict of str to (float, float) or None
+        The range, or None for a set without one (analytic BEM, the WABBIT sets).
+
+    Raises
+    ------
+    InputError
+        For a range missing a parameter or with low > high.
+    """
+    rec = coeffs.meta.get(FIT_RANGE_KEY)
+    if rec is None:
+        return None
+    rng = rec.get("range", {}) if isinstance(rec, dict) else {}
+    out = {}
+    for k in PARAMETER_NAMES:
+        pair = rng.get(k)
+        if not (isinstance(pair, list | tuple) and len(pair) == 2 and pair[0] <= pair[1]):
+            raise InputError(f"{coeffs.name}: meta.{FIT_RANGE_KEY}.range.{k}: expected "
+                             f"[low, high] with low <= high, got {pair!r}")
+        out[k] = (float(pair[0]), float(pair[1]))
+    return out
+
+
+def search_bounds(coeffs: CoefficientSet, within_fit_range: bool | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The optimiser's box: the §4 ranges, intersected with the set's fitted range.
+
+    Parameters
+    ----------
+    coeffs : CoefficientSet
+        Aerodynamic coefficients.
+    within_fit_range : bool or None, default None
+        True: stay within :func:`fit_range` (an error for a set without one);
+        False: the §4 box only; None: within the range when the set carries one.
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (9,)
+        Bounds (:data:`PARAMETER_NAMES`, rad / Hz).
+    applied : bool
+        Whether the fitted range was applied.
+
+    Raises
+    ------
+    InputError
+        When the range is asked for and the set has none, or the intersection is empty.
+    """
+    lo = np.array([BOUNDS[k][0] for k in PARAMETER_NAMES])
+    hi = np.array([BOUNDS[k][1] for k in PARAMETER_NAMES])
+    rng = fit_range(coeffs)
+    if within_fit_range and rng is None:
+        raise InputError(f"optimize: coefficient set {coeffs.name!r} records no fitted "
+                         f"kinematic range (meta.{FIT_RANGE_KEY}); drop --within-fit-range")
+    if rng is None or within_fit_range is False:
+        return lo, hi, False
+    lo = np.maximum(lo, [rng[k][0] for k in PARAMETER_NAMES])
+    hi = np.minimum(hi, [rng[k][1] for k in PARAMETER_NAMES])
+    empty = [k for k, a, b in zip(PARAMETER_NAMES, lo, hi, strict=True) if a > b]
+    if empty:
+        raise InputError(f"optimize: {coeffs.name}: fitted range and the section 4 box "
+                         f"do not overlap in {', '.join(empty)}")
+    return lo, hi, True
+
+
 @dataclass(frozen=True, kw_only=True)
 class OptimizationResult:
     """Outcome of :func:`optimize`.
@@ -382,6 +512,7 @@ def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150
              popsize: int = 15, tol: float = 1e-7, samples_search: int = 200,
              samples_verify: int = 1000, local: bool = True, starts_polished: int = 3,
              random_starts: int = 8, leading_edge: bool = True,
+             within_fit_range: bool | None = None,
              progress: Callable[[str], None] | None = None) -> OptimizationResult:
     """Power-optimal eq 4.1 kinematics under the §4 constraints (module doc).
 
@@ -415,6 +546,10 @@ def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150
         that the CIQSM coefficients admit); the best feasible result is kept.
     leading_edge : bool, default True
         Impose constraint 4 (the same leading edge in both half-strokes).
+    within_fit_range : bool or None, default None
+        Stay within the eq 4.1 range of the set's training kinematics
+        (:func:`search_bounds`): None applies it when the set carries one, so a
+        fitted set is not extrapolated by default; False searches the §4 box.
     progress : callable, optional
         Receives one-line progress messages (e.g. :func:`stderr_progress`).
 
@@ -435,8 +570,7 @@ def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150
         if not isinstance(val, int) or val < low:
             raise InputError(f"optimize: {key} must be an integer >= {low}, got {val!r}")
     t0 = time.perf_counter()
-    lo = np.array([BOUNDS[k][0] for k in PARAMETER_NAMES])
-    hi = np.array([BOUNDS[k][1] for k in PARAMETER_NAMES])
+    lo, hi, ranged = search_bounds(coeffs, within_fit_range)
     ref_power = performance(coeffs, table2_vector(), samples_search).power
     obj = _Objective(coeffs, samples_search, leading_edge, ref_power)
     de = differential_evolution(obj.penalised, list(zip(lo, hi, strict=True)), seed=seed,
@@ -471,7 +605,21 @@ def optimize(coeffs: CoefficientSet, *, seed: int | None = 0, maxiter: int = 150
                   "samples_search": samples_search, "samples_verify": samples_verify,
                   "local": local, "global": "scipy differential_evolution (penalty)",
                   "starts_polished": starts_polished, "random_starts": random_starts,
-                  "local_method": "SLSQP" if local else None})
+                  "local_method": "SLSQP" if local else None,
+                  "within_fit_range": ranged,
+                  "bounds": {k: [float(a), float(b)] for k, a, b in
+                             zip(PARAMETER_NAMES, lo, hi, strict=True)},
+                  "at_bounds": _at_bounds(x, lo, hi)})
+
+
+def _at_bounds(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, rel: float = 1e-6) -> dict:
+    """Parameters of ``x`` on a bound of the box: name -> "low" or "high"."""
+    tol = rel * np.maximum(hi - lo, 1e-12)
+    out = {}
+    for k, v, a, b, e in zip(PARAMETER_NAMES, x, lo, hi, tol, strict=True):
+        if v <= a + e or v >= b - e:
+            out[k] = "low" if v <= a + e else "high"
+    return out
 
 
 def _best_polished(de, obj: _Objective, lo: np.ndarray, hi: np.ndarray, seed: int | None,
