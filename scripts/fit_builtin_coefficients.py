@@ -70,15 +70,14 @@ def uvlm_family(name: str) -> tuple[list[Path], dict[str, float]]:
 def _training_range(paths: list[Path]) -> dict:
     """The kinematic range of the fitted cases, for the optimiser (section 4).
 
-    Each case's own angle columns (CSV, the closing row of the periodic record
-    dropped) are projected onto eq 4.1 (mjflap.flight.optimize.eq41_projection);
+    Each case's own angle columns (CSV: whole wingbeats, no closing row) are projected onto eq 4.1 (mjflap.flight.optimize.eq41_projection);
     the range is the per-parameter [min, max] over the cases. The cases' own
     hover parameters (their JSON ``meta.parameters``) are recorded beside it.
     """
     proj, hover = [], []
     for p in paths:
         meta = json.loads(p.read_text())
-        cols = np.genfromtxt(p.with_suffix(".csv"), delimiter=",", names=True)[:-1]
+        cols = np.genfromtxt(p.with_suffix(".csv"), delimiter=",", names=True)
         proj.append(eq41_projection(cols["time_s"], cols["right_phi_rad"],
                                     cols["right_alpha_rad"], meta["frequency_hz"]))
         hover.append(meta["meta"]["parameters"])

@@ -395,6 +395,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     res = optimize.optimize(cs, seed=args.seed, maxiter=args.maxiter, popsize=args.popsize,
                             samples_search=args.samples, samples_verify=args.verify_samples,
                             leading_edge=not args.allow_alternating_leading_edge,
+                            within_fit_range=args.within_fit_range,
                             progress=None if args.quiet else optimize.stderr_progress)
     out = res.to_dict()
     if args.json:
@@ -405,8 +406,12 @@ def cmd_optimize(args: argparse.Namespace) -> int:
               f"{res.table2.power * 1e3:.4f} mW), weight support "
               f"{res.performance.weight_support:.6f}, horizontal "
               f"{res.performance.horizontal_ratio:+.2e}")
+        at = res.settings.get("at_bounds", {})
+        box = "fitted range" if res.settings.get("within_fit_range") else "section 4 box"
+        print(f"  search: {box}")
         for k, v in res.parameters.items():
-            print(f"  {k:5s} {v:+.4f}   (Table 2 {TABLE2[k]:+.4f})")
+            print(f"  {k:5s} {v:+.4f}   (Table 2 {TABLE2[k]:+.4f})"
+                  + (f"  at {at[k]} bound" if k in at else ""))
     return 0 if res.success else 1
 
 
@@ -463,6 +468,12 @@ def _add_trim_parsers(sub) -> None:
     o.add_argument("--quiet", action="store_true", help="no progress on stderr")
     o.add_argument("--allow-alternating-leading-edge", action="store_true",
                    help="drop constraint 4 (same leading edge in both half-strokes)")
+    rng = o.add_mutually_exclusive_group()
+    rng.add_argument("--within-fit-range", dest="within_fit_range", action="store_true",
+                     default=None, help="stay within the eq 4.1 range of the set's training "
+                     "kinematics (default when the set records one; an error otherwise)")
+    rng.add_argument("--ignore-fit-range", dest="within_fit_range", action="store_false",
+                     help="search the whole section 4 box even for a fitted set (extrapolates)")
     o.add_argument("--json", action="store_true", help="print the result as JSON")
     o.set_defaults(func=cmd_optimize)
 # --- end trim ---
