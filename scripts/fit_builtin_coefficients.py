@@ -70,7 +70,8 @@ def uvlm_family(name: str) -> tuple[list[Path], dict[str, float]]:
 def _training_range(paths: list[Path]) -> dict:
     """The kinematic range of the fitted cases, for the optimiser (section 4).
 
-    Each case's own angle columns (CSV: whole wingbeats, no closing row) are projected onto eq 4.1 (mjflap.flight.optimize.eq41_projection);
+    Each case's own angle columns (CSV: whole wingbeats, no closing row) are
+    projected onto eq 4.1 (mjflap.flight.optimize.eq41_projection);
     the range is the per-parameter [min, max] over the cases. The cases' own
     hover parameters (their JSON ``meta.parameters``) are recorded beside it.
     """

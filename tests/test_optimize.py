@@ -148,7 +148,8 @@ def test_recorded_range_is_the_training_cases():
     names, rec = _recorded_range()
     assert len(names) == 22
     cases = [json.loads((UVLM_CASES / f"{n}.json").read_text()) for n in names]
-    proj = [_fft_eq41(UVLM_CASES / f"{n}.csv", c["frequency_hz"]) for n, c in zip(names, cases)]
+    proj = [_fft_eq41(UVLM_CASES / f"{n}.csv", c["frequency_hz"])
+            for n, c in zip(names, cases, strict=True)]
     for k in optimize.PARAMETER_NAMES:
         lo, hi = min(p[k] for p in proj), max(p[k] for p in proj)
         assert rec["range"][k] == pytest.approx([lo, hi], abs=1e-9), k
