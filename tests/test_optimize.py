@@ -193,3 +193,15 @@ def test_uvlm_optimum_within_range(uvlm, uvlm_result):
     assert abs(res.force[:, 1].mean()) / w <= optimize.HORIZONTAL_LIMIT + 1e-6
     assert res.power.mean() == pytest.approx(r.performance.power, rel=1e-9)
     assert res.power.mean() > 0  # outside the range the set gave negative power
+
+
+def test_cli_fit_range_options(capsys):
+    """`mjflap optimize --within-fit-range` on a set without a range: one line, exit 2;
+    the two range options exclude each other."""
+    from mjflap.cli import main
+
+    assert main(["optimize", "--aero", "bem", "--within-fit-range", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no fitted kinematic range" in err
+    with pytest.raises(SystemExit):
+        main(["optimize", "--within-fit-range", "--ignore-fit-range"])
