@@ -85,7 +85,22 @@ def cmd_fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
     -------
     int
         0, or raises (:func:`mjflap.cli.checks.run_command` makes it one line).
+
+    Notes
+    -----
+    Runs with the BLAS libraries numpy and scipy loaded limited to one thread
+    (threadpoolctl): every matrix of the path is small (a 1024 x 19 series fit,
+    the orbit's Newton steps), and a multithreaded BLAS waiting on a busy core
+    made the first run several times slower. The results are the same to the
+    bit (one thread or two: the same LAPACK calls on the same data).
     """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _fly(args, hooks)
+
+
+def _fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
     from mjflap.sim.simulation import load_simulation
 
     trimmed = _fly_start(args)
