@@ -12,12 +12,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from mjflap.errors import InputError
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 __all__ = ["AngleSeries", "FourierSeries", "PeriodicSpline", "check_radians", "uniform_phase"]
 
@@ -226,6 +228,8 @@ class PeriodicSpline:
                 f"PeriodicSpline {self.name!r}: tau must increase strictly within [0, 1)"
             )
         check_radians(float(np.max(np.abs(val))), self.name)
+        from scipy.interpolate import CubicSpline  # ~0.4 s of import: only splines need it
+
         spline = CubicSpline(
             np.append(tau, tau[0] + 1.0), np.append(val, val[0]), bc_type="periodic"
         )

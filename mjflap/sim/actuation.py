@@ -200,12 +200,14 @@ def feedforward_harmonics(tau: np.ndarray, c0: np.ndarray, ab: np.ndarray,
     k = np.arange(1, ab.shape[0] + 1)
     cos, sin = np.cos(np.outer(th, k)), np.sin(np.outer(th, k))
     peak = np.maximum(np.abs(tau).max(0), np.finfo(float).tiny)
-    series = np.broadcast_to(c0, tau.shape).copy()
-    for h in range(ab.shape[0]):
-        series += np.outer(cos[:, h], ab[h, :, 0]) + np.outer(sin[:, h], ab[h, :, 1])
-        if np.all(np.abs(series - tau).max(0) <= tolerance * peak):
-            return h + 1
-    return ab.shape[0]
+    # the partial sums c0 + terms 1..h for every h at once: np.cumsum adds the
+    # harmonics in order, as a running sum would (the same floating-point sums)
+    terms = np.empty((ab.shape[0] + 1, *tau.shape))
+    terms[0] = c0
+    terms[1:] = (cos.T[:, :, None] * ab[:, None, :, 0]) + (sin.T[:, :, None] * ab[:, None, :, 1])
+    partial = np.cumsum(terms, axis=0)[1:]
+    within = np.all(np.abs(partial - tau).max(1) <= tolerance * peak, axis=1)
+    return int(np.argmax(within)) + 1 if within.any() else ab.shape[0]
 
 
 def _fourier_coefficients(kin: WingKinematics) -> tuple[np.ndarray, np.ndarray] | None:
@@ -220,6 +222,13 @@ def _fourier_coefficients(kin: WingKinematics) -> tuple[np.ndarray, np.ndarray] 
         ab[: len(s.a), j, 0] = s.a
         ab[: len(s.b), j, 1] = s.b
     return a0, ab
+
+
+def _as_slice(adr: np.ndarray) -> slice | np.ndarray:
+    """``adr`` as a slice when its entries are consecutive (a view to index), else itself."""
+    if adr.size and np.array_equal(adr, np.arange(adr[0], adr[0] + adr.size)):
+        return slice(int(adr[0]), int(adr[0]) + adr.size)
+    return adr
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -346,14 +355,20 @@ class Actuation:
         q, qd, qdd = self._reference(side, time)
         cols = slice(3 * side, 3 * side + 3)
         tau = np.zeros((n, 3))
-        data.qvel[:] = 0.0
+        # the views are taken once (each data.<field> access makes a new one) and
+        # the side's three hinges indexed by a slice when their addresses are
+        # consecutive: the same values written, ~3x less Python per sample
+        qpos, qvel, qacc, qfrc = data.qpos, data.qvel, data.qacc, data.qfrc_inverse
+        qa, va = _as_slice(self.qpos_adr[cols]), _as_slice(self.dof_adr[cols])
+        inverse = mujoco.mj_inverse
+        qvel[:] = 0.0
         for i in range(n):
-            data.qpos[self.qpos_adr[cols]] = q[i]
-            data.qvel[self.dof_adr[cols]] = qd[i]
-            data.qacc[:] = 0.0
-            data.qacc[self.dof_adr[cols]] = qdd[i]
-            mujoco.mj_inverse(model, data)
-            tau[i] = data.qfrc_inverse[self.dof_adr[cols]]
+            qpos[qa] = q[i]
+            qvel[va] = qd[i]
+            qacc[:] = 0.0
+            qacc[va] = qdd[i]
+            inverse(model, data)
+            tau[i] = qfrc[va]
         spec = np.fft.rfft(tau, axis=0) / n
         c0 = spec[0].real
         h = FEEDFORWARD_HARMONICS

@@ -1,0 +1,110 @@
+"""Wall time of the first ``mjflap fly`` after a fresh install (issue 11, item 7).
+
+    python scripts/bench_startup.py [--json] [--repeat 3] [--wingbeats 1] [--quick]
+
+Each figure is the wall time of a fresh interpreter (a subprocess, as a user
+runs the command), measured side by side in one run:
+
+* ``first_fly_s``: ``mjflap fly --wingbeats N --json`` with an empty trim
+  cache (``MJFLAP_CACHE_DIR``) and an empty numba cache (``NUMBA_CACHE_DIR``):
+  the averaged trim compiles its kernels, the periodic hover orbit is solved
+  in MuJoCo and written to the cache, then the flight (the issue's target:
+  <= 5 s for N = 1);
+* ``cached_fly_s``: the same command again on those caches (kernels loaded,
+  orbit read back);
+* ``import_floor_s``: ``python -c "import numpy, scipy.optimize, mujoco,
+  numba"``, what any run of mjflap pays before its own work (the baseline).
+
+``first_fly_ratio`` and ``cached_fly_ratio`` are these over
+``import_floor_s``. The fresh run's own JSON gives ``orbit_solve_s`` (the
+periodic trim's ``elapsed_s``) and ``flight_s`` (its ``wall_time_s``). Each
+figure is the median of ``--repeat`` rounds (``*_min_s`` the best), the three
+measurements interleaved in every round so that machine load affects all
+alike; every round starts from new empty cache folders.
+
+``--quick``: one round (smoke test; numbers not meaningful). The cache folders
+are temporary and removed; nothing else is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FLOOR = "import numpy, scipy.optimize, mujoco, numba"
+FLY = "import sys; from mjflap.cli import main; sys.exit(main())"
+
+
+def timed(code: str, args: list[str], env: dict[str, str]) -> tuple[float, str]:
+    """Wall time [s] and stdout of ``python -c code args`` in a fresh interpreter."""
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code, *args], env=env, capture_output=True,
+                         text=True, check=False)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise SystemExit(f"bench_startup: {code!r} {' '.join(args)} failed "
+                         f"({out.returncode}):\n{out.stderr[-2000:]}")
+    return wall, out.stdout
+
+
+def one_round(wingbeats: float) -> dict[str, float]:
+    """The three measurements of one round, on new empty cache folders."""
+    fly_args = ["fly", "--wingbeats", repr(wingbeats), "--json", "--no-progress"]
+    with tempfile.TemporaryDirectory(prefix="mjflap-bench-startup-") as tmp:
+        env = dict(os.environ, MJFLAP_CACHE_DIR=str(Path(tmp) / "trim"),
+                   NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH"))
+                                            if p)
+        floor, _ = timed(FLOOR, [], env)
+        first, out = timed(FLY, fly_args, env)
+        report = json.loads(out)
+        if "miss" not in report["from_trim"]["cache"]:
+            raise SystemExit(f"bench_startup: the first run did not solve the orbit afresh "
+                             f"(cache: {report['from_trim']['cache']})")
+        cached, out = timed(FLY, fly_args, env)
+        if "hit" not in json.loads(out)["from_trim"]["cache"]:
+            raise SystemExit("bench_startup: the second run did not read the cached orbit")
+    return {"first_fly_s": first, "cached_fly_s": cached, "import_floor_s": floor,
+            "orbit_solve_s": report["from_trim"]["periodic_trim"]["elapsed_s"],
+            "flight_s": report["wall_time_s"]}
+
+
+def main() -> None:
+    """Parse the command line, run the rounds, print the figures."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--repeat", type=int, default=3, help="rounds (default 3)")
+    ap.add_argument("--wingbeats", type=float, default=1.0, help="wingbeats flown (default 1)")
+    ap.add_argument("--quick", action="store_true", help="one round (smoke test)")
+    args = ap.parse_args()
+    rounds = [one_round(args.wingbeats) for _ in range(1 if args.quick else args.repeat)]
+    out: dict[str, float | int | str] = {"wingbeats": args.wingbeats, "rounds": len(rounds)}
+    for key in rounds[0]:
+        values = [r[key] for r in rounds]
+        out[key] = statistics.median(values)
+        if key.endswith("fly_s"):
+            out[key.replace("_s", "_min_s")] = min(values)
+    out["first_fly_ratio"] = out["first_fly_s"] / out["import_floor_s"]
+    out["cached_fly_ratio"] = out["cached_fly_s"] / out["import_floor_s"]
+    out["load_average_1min"] = os.getloadavg()[0]
+    if args.json:
+        print(json.dumps(out, indent=1))
+        return
+    print(f"first mjflap fly --wingbeats {args.wingbeats:g} (empty caches): "
+          f"{out['first_fly_s']:.2f} s (best {out['first_fly_min_s']:.2f} s; orbit solve "
+          f"{out['orbit_solve_s']:.2f} s, flight {out['flight_s']:.2f} s)")
+    print(f"cached run: {out['cached_fly_s']:.2f} s; import floor {out['import_floor_s']:.2f} s "
+          f"(ratios {out['first_fly_ratio']:.2f}, {out['cached_fly_ratio']:.2f}); "
+          f"{len(rounds)} rounds, load average {out['load_average_1min']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
