@@ -349,7 +349,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
             model = load_model()
         stability.require_free_model(model)  # before anything runs
     progress = Progress.of("stability", args)
-    tr = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
+    tr = progress.phase("averaged hover trim (the first run compiles kernels, a few s)",
                         lambda: _run_trim(args, geometry, cs))
     res = stability.averaged_stability(cs, trim_result=tr)
     if not args.no_floquet:  # periodic trim + Floquet analysis in MuJoCo (flight.orbit, .floquet)

@@ -208,7 +208,7 @@ def _trimmed_simulation(args: argparse.Namespace, progress: Progress, trim_model
                               lambda: trim(cs, geometry=geometry))
     model_bytes = Path(args.model or DEFAULT_MODEL_PATH).read_bytes()
     orbit, cache = progress.phase(
-        "periodic hover orbit (cached after the first solve, 4-14 s)",
+        "periodic hover orbit (cached after the first solve, 1-3 s)",
         lambda: cached_periodic_trim(cs, model, averaged, model_bytes,
                                      use_cache=not args.no_cache))
     progress.line(f"trim cache: {cache}")

@@ -65,7 +65,7 @@ def _orbit(args: argparse.Namespace, progress: Progress, hooks: FlyHooks):
     model, geometry, cs = hooks.trim_model(args)
     model = load_model() if model is None else model
     free_root(model, "hover")
-    averaged = progress.phase("averaged hover trim (the first run compiles kernels, ~30 s)",
+    averaged = progress.phase("averaged hover trim (the first run compiles kernels, a few s)",
                               lambda: trim(cs, geometry=geometry))
     model_bytes = Path(args.model or DEFAULT_MODEL_PATH).read_bytes()
     orbit, cache = progress.phase(

@@ -12,7 +12,7 @@
 
 #include <mujoco/mujoco.h>
 
-// layout of a wing's 42 outputs (world frame): mjflap/sim/kernel.py O_*
+// layout of a wing's 42 outputs (world frame): mjflap/sim/trajectory.py O_*
 #define MJFLAP_O_FORCE 0
 #define MJFLAP_O_TORQUE 3
 #define MJFLAP_O_POWER 6

@@ -1,8 +1,8 @@
 // mjflap.wing: quasi-steady aerodynamic loads of one wing, added to qfrc_passive.
 //
-// The per-step physics of mjflap/sim/kernel.py step_kernel for one wing (eq
-// 2.1-2.14 of Nakata, Liu & Bomphrey 2015 fed from the MuJoCo state; see
-// mjflap/sim/injection.py for the derivation), with the shared physics of
+// The per-step physics of one wing (eq 2.1-2.14 of Nakata, Liu & Bomphrey
+// 2015 fed from the MuJoCo state; mjflap/sim/injection.py reference_loads is
+// its numpy twin and has the derivation), with the shared physics of
 // mjflap/core/regressors.py (sample_regressors, accumulate_loads) in the same
 // operation order. Config keys, plugin_state and sensor layout: README.md.
 #include <math.h>

@@ -7,7 +7,7 @@ sources and contract in ``mjflap/plugin/README.md``) registers two plugins:
   eq 2.3-2.14 (Nakata, Liu & Bomphrey 2015) from the MuJoCo state, added to
   ``qfrc_passive`` during ``mj_passive`` (the wrench at the wing's centre of
   mass, as ``xfrc_applied`` would apply it), and reported as 42 sensor values
-  in the layout ``O_*`` of :mod:`mjflap.sim.kernel` (world frame);
+  in the layout ``O_*`` of :mod:`mjflap.sim.trajectory` (world frame);
 * ``mjflap.kinematics`` -- one instance per model: the prescribed-kinematics
   servo controls (:func:`mjflap.sim.actuation.fourier_controls`) written into
   ``data.ctrl`` each evaluation, from a custom numeric of the model
@@ -63,8 +63,7 @@ STATE_WIND, STATE_ON, STATE_QACC = 0, 3, 4
 #: with the pivot at rest they equal the lumped eq 2.6 forms exactly
 #: (:mod:`mjflap.core.regressors`). Quadrature error against 400 strips
 #: (cycle-mean force / power, both wings, bem and CIQSM sets, hawkmoth-hover and
-#: table2): <= 0.06 % / 0.04 % in 0.5 m/s wind, up to 0.31 % / 0.18 % at 3 m/s
-#: (the same value and measurement as :data:`mjflap.sim.injection.STRIPS`).
+#: table2): <= 0.06 % / 0.04 % in 0.5 m/s wind, up to 0.31 % / 0.18 % at 3 m/s.
 WING_STRIPS = 12
 
 _LIBRARY = "libmjflap_plugin.dylib" if sys.platform == "darwin" else "libmjflap_plugin.so"
@@ -392,7 +391,7 @@ def wing_sensors(model: mujoco.MjModel) -> dict[str, slice]:
 
     Values after ``mj_forward`` / ``mj_step`` are the loads evaluated on the
     state at the start of the step (MuJoCo's sensor convention), world frame,
-    layout ``O_*`` of :mod:`mjflap.sim.kernel`: force [N] (0:3), torque about
+    layout ``O_*`` of :mod:`mjflap.sim.trajectory`: force [N] (0:3), torque about
     the pivot [N m] (3:6), aerodynamic power eq 2.14 [W] (6), per eq 2.3 term
     (tc, td, rc, am, rd) force (7:22), torque (22:37), power (37:42).
 
