@@ -1,6 +1,6 @@
 """Wall time of the first ``mjflap fly`` after a fresh install (issue 11, item 7).
 
-    python scripts/bench_startup.py [--json] [--repeat 3] [--wingbeats 1] [--quick]
+    python scripts/bench_startup.py [--json] [--repeat 3] [--wingbeats 1] [--busy 0] [--quick]
 
 Each figure is the wall time of a fresh interpreter (a subprocess, as a user
 runs the command), measured side by side in one run:
@@ -20,7 +20,10 @@ runs the command), measured side by side in one run:
 periodic trim's ``elapsed_s``) and ``flight_s`` (its ``wall_time_s``). Each
 figure is the median of ``--repeat`` rounds (``*_min_s`` the best), the three
 measurements interleaved in every round so that machine load affects all
-alike; every round starts from new empty cache folders.
+alike; every round starts from new empty cache folders. ``--busy N`` keeps N
+spinning processes running meanwhile (a shared machine's other jobs: the
+first run used to be slowest there, a two-thread OpenBLAS waiting on the busy
+core, ``mjflap/cli/fly.py``).
 
 ``--quick``: one round (smoke test; numbers not meaningful). The cache folders
 are temporary and removed; nothing else is written.
@@ -77,16 +80,30 @@ def one_round(wingbeats: float) -> dict[str, float]:
             "flight_s": report["wall_time_s"]}
 
 
+def spinners(n: int) -> list[subprocess.Popen]:
+    """``n`` processes spinning a CPU core each (``--busy``)."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
 def main() -> None:
     """Parse the command line, run the rounds, print the figures."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--repeat", type=int, default=3, help="rounds (default 3)")
     ap.add_argument("--wingbeats", type=float, default=1.0, help="wingbeats flown (default 1)")
+    ap.add_argument("--busy", type=int, default=0, metavar="N",
+                    help="spinning processes kept running meanwhile (default 0)")
     ap.add_argument("--quick", action="store_true", help="one round (smoke test)")
     args = ap.parse_args()
-    rounds = [one_round(args.wingbeats) for _ in range(1 if args.quick else args.repeat)]
-    out: dict[str, float | int | str] = {"wingbeats": args.wingbeats, "rounds": len(rounds)}
+    busy = spinners(args.busy)
+    try:
+        rounds = [one_round(args.wingbeats) for _ in range(1 if args.quick else args.repeat)]
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    out: dict[str, float | int | str] = {"wingbeats": args.wingbeats, "rounds": len(rounds),
+                                         "busy": args.busy}
     for key in rounds[0]:
         values = [r[key] for r in rounds]
         out[key] = statistics.median(values)
@@ -103,7 +120,8 @@ def main() -> None:
           f"{out['orbit_solve_s']:.2f} s, flight {out['flight_s']:.2f} s)")
     print(f"cached run: {out['cached_fly_s']:.2f} s; import floor {out['import_floor_s']:.2f} s "
           f"(ratios {out['first_fly_ratio']:.2f}, {out['cached_fly_ratio']:.2f}); "
-          f"{len(rounds)} rounds, load average {out['load_average_1min']:.2f}")
+          f"{len(rounds)} rounds, {args.busy} busy, load average "
+          f"{out['load_average_1min']:.2f}")
 
 
 if __name__ == "__main__":
