@@ -366,3 +366,24 @@ def test_any_damage_recovers_only_written_messages(small, tmp_path, edits):
     if r.lost_messages is not None and r.expected_messages is not None:
         assert r.messages + r.lost_messages == r.expected_messages
     check_words(r.stopped)
+
+
+def test_cut_inside_a_message_index_keeps_the_whole_chunk_before(intact, tmp_path):
+    """A writer killed while writing a chunk's message index records (after the
+    chunk itself): that chunk is whole, so every message up to its end is
+    recovered, and the lost span opens at the last recovered message (what
+    tests/test_replay.py's SIGKILL test meets at random)."""
+    path, data, chunks = intact
+    c = chunks[DAMAGED]
+    pos = c["offset"] + c["length"]  # the first record after chunk 7
+    assert data[pos] == 0x07, "a message index record follows the chunk"
+    n = int.from_bytes(data[pos + 1:pos + 9], "little")
+    bad = damaged(tmp_path, data, "mi.mcap.partial", lambda b: b[:pos + 9 + n // 2])
+    rec = replay.read_log(bad)
+    (lost,) = rec.report.lost
+    assert lost.reason.startswith("the message index record") and "cut off" in lost.reason
+    assert lost.open_end and not lost.exact and lost.messages is None
+    expected = sum(len(ch["messages"]) for ch in chunks[:DAMAGED + 1])
+    assert rec.report.messages == expected  # every message of chunks 1-7, from the truth
+    last = int(rec.times["/mjflap/state"][-1]) * 1e-9
+    assert last == c["t"][1] * 1e-9 and lost.start_s == last

@@ -115,11 +115,12 @@ def test_sigkill_mid_flight_is_recovered(tmp_path):
     r = rec.report
     assert not r.complete and r.messages > 0 and r.chunks >= 1
     assert not r.being_written  # the kernel dropped the dead writer's lock
-    # killed between two chunk writes (or, rarely, inside one: a short write)
+    # killed between two chunk writes, or while writing a chunk's message index
+    # records (the chunk itself is whole), or, rarely, inside a chunk (a short write)
     (lost,) = r.lost
     last = int(rec.times["/mjflap/state"][-1]) * 1e-9
     assert lost.open_end and lost.messages is None
-    if "writer stopped" in lost.reason:
+    if "writer stopped" in lost.reason or lost.reason.startswith("the message index record"):
         assert lost.start_s == last and not lost.exact
     else:
         assert "cut off inside the chunk" in lost.reason and lost.exact and lost.start_s > last
