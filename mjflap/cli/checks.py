@@ -23,7 +23,7 @@ from mjflap.errors import InputError, MjflapError, SimulationError
 __all__ = ["AERO_HELP", "COEFFICIENT_SETS", "HOVER_FIELDS", "INPUT_FILES", "KINEMATICS_PRESETS",
            "NUMERIC_RANGES", "OUTPUT_DIRS", "OUTPUT_FILES", "OutputError", "Outputs", "Parser",
            "Progress",
-           "check_arguments", "run_command"]
+           "MULTITHREADED_BLAS", "check_arguments", "one_blas_thread", "run_command"]
 
 #: Kinematics presets (the keys of :data:`mjflap.core.kinematics.PRESETS`; a
 #: test keeps them equal) and built-in coefficient sets
@@ -378,9 +378,50 @@ def _one_line(e: BaseException) -> str:
     return text or type(e).__name__
 
 
+#: Commands left with the BLAS libraries' own thread count: ``generate`` runs
+#: the UVLM solver in-process with ``--serial``, whose dense panel systems are
+#: large enough to gain from threads. (``validate``'s fits are tall-skinny
+#: SVDs of ~20 columns, its ``--subsample`` kernel is compiled without BLAS;
+#: Dask workers are separate processes, ``distributed`` starts them with one
+#: BLAS thread already.)
+MULTITHREADED_BLAS = frozenset({"generate"})
+
+
+def one_blas_thread(command: str):
+    """The BLAS limit every ``mjflap`` command runs under (:func:`run_command`).
+
+    One thread for the BLAS libraries of numpy and scipy (threadpoolctl;
+    scipy.linalg is imported first so that its own OpenBLAS, loaded lazily,
+    is limited too): every matrix on the flight, trim and fit paths is small
+    (a 1024 x 19 series fit, the Newton steps of the trims, the monodromy), and
+    an OpenBLAS of two threads waiting on a busy core made such a fit take
+    70 ms instead of 0.4 ms. Results are the same to the bit (the same LAPACK
+    calls on the same data).
+
+    Parameters
+    ----------
+    command : str
+        The subcommand; those in :data:`MULTITHREADED_BLAS` are not limited.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        The limit (``threadpoolctl.threadpool_limits``), or a no-op.
+    """
+    import contextlib
+
+    if command in MULTITHREADED_BLAS:
+        return contextlib.nullcontext()
+    import scipy.linalg  # noqa: F401 - loads scipy's OpenBLAS before the limit is set
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def run_command(args: argparse.Namespace) -> int:
-    """Check ``args`` (:func:`check_arguments`) and run ``args.func``; every error
-    becomes one line ``mjflap <command>: ...`` on stderr.
+    """Check ``args`` (:func:`check_arguments`) and run ``args.func``, with one BLAS
+    thread (:func:`one_blas_thread`); every error becomes one line
+    ``mjflap <command>: ...`` on stderr.
 
     Parameters
     ----------
@@ -397,7 +438,8 @@ def run_command(args: argparse.Namespace) -> int:
     name = f"mjflap {args.command}"
     try:
         check_arguments(args)
-        return args.func(args)
+        with one_blas_thread(args.command):
+            return args.func(args)
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
         sys.stderr.close()
         return 0
