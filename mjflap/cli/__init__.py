@@ -335,6 +335,7 @@ def cmd_trim(args: argparse.Namespace) -> int:
 
 
 def cmd_stability(args: argparse.Namespace) -> int:
+    from mjflap.cli.fly import cached_floquet
     from mjflap.errors import InputError
     from mjflap.flight import stability
 
@@ -352,14 +353,17 @@ def cmd_stability(args: argparse.Namespace) -> int:
     tr = progress.phase("averaged hover trim (the first run compiles kernels, a few s)",
                         lambda: _run_trim(args, geometry, cs))
     res = stability.averaged_stability(cs, trim_result=tr)
-    if not args.no_floquet:  # periodic trim + Floquet analysis in MuJoCo (flight.orbit, .floquet)
-        res = progress.phase("periodic hover orbit and Floquet analysis in MuJoCo (10-30 s)",
-                             lambda: stability.with_floquet(res, cs, model))
+    cache = None
+    if not args.no_floquet:  # periodic trim (cached, flight.cache) + Floquet analysis in MuJoCo
+        res, cache = progress.phase("periodic hover orbit (cached after the first solve) and "
+                                    "Floquet analysis in MuJoCo (5-30 s)",
+                                    lambda: cached_floquet(args, res, cs, model))
+        progress.line(f"trim cache: {cache}")
         # verification flight from the orbit, logged with --log (flight log block)
         res = progress.phase(f"verification flight, {args.wingbeats} wingbeats",
                              lambda: stability.verification_flight(
                                  res, args.wingbeats, attach=lambda sim: flight_log(args, sim)))
-    out = res.to_dict()
+    out = res.to_dict() | {"trim_cache": cache}
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
@@ -448,6 +452,8 @@ def _add_trim_parsers(sub) -> None:
     s.add_argument("--wingbeats", type=int, default=5, metavar="N", help="verification "
                    "flight from the periodic orbit (logged with --log), wingbeats >= 1 "
                    "(default 5)")
+    s.add_argument("--no-cache", action="store_true", help="solve the periodic orbit afresh, "
+                   "neither reading nor writing the trim cache (as mjflap fly)")
     s.add_argument("--progress", action="store_true", help="phase lines on stderr even when "
                    "it is not a terminal")
     s.add_argument("--no-progress", action="store_true", help="no progress on stderr")

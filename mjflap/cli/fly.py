@@ -23,7 +23,7 @@ import numpy as np
 from mjflap.cli.checks import AERO_HELP, KINEMATICS_PRESETS, Outputs, Progress
 from mjflap.errors import InputError, SimulationError
 
-__all__ = ["FlyHooks", "add_fly_parser", "cmd_fly"]
+__all__ = ["FlyHooks", "add_fly_parser", "cached_floquet", "cmd_fly"]
 
 
 @dataclass(frozen=True)
@@ -84,23 +84,9 @@ def cmd_fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
     Returns
     -------
     int
-        0, or raises (:func:`mjflap.cli.checks.run_command` makes it one line).
-
-    Notes
-    -----
-    Runs with the BLAS libraries numpy and scipy loaded limited to one thread
-    (threadpoolctl): every matrix of the path is small (a 1024 x 19 series fit,
-    the orbit's Newton steps), and a multithreaded BLAS waiting on a busy core
-    made the first run several times slower. The results are the same to the
-    bit (one thread or two: the same LAPACK calls on the same data).
+        0, or raises (:func:`mjflap.cli.checks.run_command` makes it one line,
+        and runs it with one BLAS thread, :func:`mjflap.cli.checks.one_blas_thread`).
     """
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _fly(args, hooks)
-
-
-def _fly(args: argparse.Namespace, hooks: FlyHooks) -> int:
     from mjflap.sim.simulation import load_simulation
 
     trimmed = _fly_start(args)
@@ -215,6 +201,39 @@ def _trimmed_simulation(args: argparse.Namespace, progress: Progress, trim_model
     if not orbit.converged:
         raise SimulationError(f"--from-trim: periodic trim did not converge ({orbit.reason})")
     return orbit, orbit.simulation(delta), perturbation_vector(delta), cache
+
+
+def cached_floquet(args: argparse.Namespace, result, coeffs, model):
+    """``mjflap stability``'s Floquet analysis on the periodic orbit from the same
+    on-disk cache ``mjflap fly`` reads (:mod:`mjflap.flight.cache`: same key,
+    verified by one wingbeat of MuJoCo; ``--no-cache`` solves afresh).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``mjflap stability`` command line (``model``, ``no_cache``).
+    result : mjflap.flight.stability.StabilityResult
+        The averaged model; its trim starts the orbit solve (part of the key).
+    coeffs : CoefficientSet
+        The aerodynamic coefficients of the trim.
+    model : mujoco.MjModel
+        The free-flying model.
+
+    Returns
+    -------
+    result : mjflap.flight.stability.StabilityResult
+        With the Floquet analysis (:func:`mjflap.flight.stability.with_floquet`).
+    cache : str
+        The cache status (:func:`mjflap.flight.cache.cached_periodic_trim`).
+    """
+    from mjflap.flight import stability
+    from mjflap.flight.cache import cached_periodic_trim
+    from mjflap.sim.model import DEFAULT_MODEL_PATH
+
+    model_bytes = Path(args.model or DEFAULT_MODEL_PATH).read_bytes()
+    orbit, cache = cached_periodic_trim(coeffs, model, result.trim, model_bytes,
+                                        use_cache=not args.no_cache)
+    return stability.with_floquet(result, coeffs, model, orbit=orbit), cache
 
 
 def _check_flight_size(args: argparse.Namespace, sim) -> None:

@@ -642,7 +642,7 @@ def averaged_stability(coeffs: CoefficientSet, morph: Morphology | None = None, 
 
 
 def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
-                 relative_step: float = 1e-4) -> StabilityResult:
+                 relative_step: float = 1e-4, orbit=None) -> StabilityResult:
     """The averaged model with the Floquet analysis of the MuJoCo orbit added.
 
     Periodic trim of the MuJoCo model (:func:`mjflap.flight.orbit.periodic_trim`,
@@ -661,6 +661,9 @@ def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
         morphology of the averaged trim).
     relative_step : float, default 1e-4
         Finite-difference step of the monodromy (scaled state units).
+    orbit : PeriodicTrim, optional
+        The periodic orbit of ``model``, ``coeffs`` and ``result.trim``, already
+        solved (e.g. read from :mod:`mjflap.flight.cache`); default: solved here.
 
     Returns
     -------
@@ -679,7 +682,8 @@ def with_floquet(result: StabilityResult, coeffs: CoefficientSet, model=None, *,
     from mjflap.flight.floquet import floquet  # MuJoCo: imported only here
     from mjflap.flight.orbit import periodic_trim
 
-    orbit = periodic_trim(coeffs, model, averaged=result.trim)
+    if orbit is None:
+        orbit = periodic_trim(coeffs, model, averaged=result.trim)
     if not orbit.converged:
         raise InputError(f"stability: periodic trim in MuJoCo did not converge ({orbit.reason})")
     fl = floquet(orbit, relative_step=relative_step)
