@@ -356,7 +356,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
     cache = None
     if not args.no_floquet:  # periodic trim (cached, flight.cache) + Floquet analysis in MuJoCo
         res, cache = progress.phase("periodic hover orbit (cached after the first solve) and "
-                                    "Floquet analysis in MuJoCo (5-30 s)",
+                                    "Floquet analysis in MuJoCo (1-3 s; 0.2 s when cached)",
                                     lambda: cached_floquet(args, res, cs, model))
         progress.line(f"trim cache: {cache}")
         # verification flight from the orbit, logged with --log (flight log block)
