@@ -48,6 +48,11 @@ int mjflap_config_numbers(const mjModel* m, int instance, const char* key, mjtNu
 int mjflap_config_int(const mjModel* m, int instance, const char* key, int fallback, int* out);
 int mjflap_instance_body(const mjModel* m, int instance);
 int mjflap_dof_chain(const mjModel* m, int body, int* dofs, int max_n);
+// an instance's plugin_data block (`size` bytes, malloc'ed): free it, or replace
+// dest's with a copy of src's (mju_error when out of memory; both plugins use them
+// as their destroy / copy callbacks' bodies)
+void mjflap_free_instance(mjData* d, int instance);
+void mjflap_copy_instance(mjData* dest, const mjData* src, int instance, size_t size);
 
 // the plugins (wing.c, kinematics.c)
 // register the plugins; each returns its global slot (mjp_registerPlugin)

@@ -82,16 +82,10 @@ static int kin_init(const mjModel* m, mjData* d, int instance) {
   return 0;
 }
 
-static void kin_destroy(mjData* d, int instance) {
-  free((Kinematics*)d->plugin_data[instance]);
-  d->plugin_data[instance] = 0;
-}
+static void kin_destroy(mjData* d, int instance) { mjflap_free_instance(d, instance); }
 
 static void kin_copy(mjData* dest, const mjModel* m, const mjData* src, int instance) {
-  Kinematics* k = (Kinematics*)malloc(sizeof(Kinematics));
-  memcpy(k, (const Kinematics*)src->plugin_data[instance], sizeof(Kinematics));
-  free((Kinematics*)dest->plugin_data[instance]);
-  dest->plugin_data[instance] = (uintptr_t)k;
+  mjflap_copy_instance(dest, src, instance, sizeof(Kinematics));
 }
 
 static void kin_reset(const mjModel* m, mjtNum* state, void* plugin_data, int instance) {}

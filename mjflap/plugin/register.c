@@ -125,3 +125,19 @@ mjPLUGIN_LIB_INIT(mjflap) {
   wing_slot = mjflap_register_wing();
   kinematics_slot = mjflap_register_kinematics();
 }
+
+void mjflap_free_instance(mjData* d, int instance) {
+  free((void*)d->plugin_data[instance]);
+  d->plugin_data[instance] = 0;
+}
+
+void mjflap_copy_instance(mjData* dest, const mjData* src, int instance, size_t size) {
+  void* copy = malloc(size);
+  if (!copy) {
+    mju_error("mjflap: out of memory copying plugin instance %d", instance);
+    return;
+  }
+  memcpy(copy, (const void*)src->plugin_data[instance], size);
+  free((void*)dest->plugin_data[instance]);
+  dest->plugin_data[instance] = (uintptr_t)copy;
+}

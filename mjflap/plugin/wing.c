@@ -380,16 +380,10 @@ static int wing_init(const mjModel* m, mjData* d, int instance) {
   return 0;
 }
 
-static void wing_destroy(mjData* d, int instance) {
-  free((Wing*)d->plugin_data[instance]);
-  d->plugin_data[instance] = 0;
-}
+static void wing_destroy(mjData* d, int instance) { mjflap_free_instance(d, instance); }
 
 static void wing_copy(mjData* dest, const mjModel* m, const mjData* src, int instance) {
-  Wing* w = (Wing*)malloc(sizeof(Wing));
-  memcpy(w, (const Wing*)src->plugin_data[instance], sizeof(Wing));
-  free((Wing*)dest->plugin_data[instance]);
-  dest->plugin_data[instance] = (uintptr_t)w;
+  mjflap_copy_instance(dest, src, instance, sizeof(Wing));
 }
 
 static void wing_sensor(const mjModel* m, mjData* d, int instance, const Wing* w) {
