@@ -40,7 +40,8 @@ __all__ = ["KINEMATICS_HARMONICS", "KINEMATICS_INSTANCE", "KINEMATICS_NUMERIC",
            "KINEMATICS_PLUGIN", "PLUGIN_ABI", "STATE_ON", "STATE_QACC", "STATE_WIND", "WING_PLUGIN",
            "WING_STRIPS", "add_flapping", "add_kinematics", "add_wing", "exact_kinematics_numeric",
            "kinematics_numeric", "load_plugins", "plugin_library", "prime_wings",
-           "set_kinematics", "set_wind", "switch_wings", "wing_config", "wing_instances",
+           "set_kinematics", "set_wind", "start_lag", "switch_wings", "wing_config",
+           "wing_dofs", "wing_instances",
            "wing_sensors", "wing_state"]
 
 WING_PLUGIN = "mjflap.wing"
@@ -480,7 +481,23 @@ def switch_wings(model: mujoco.MjModel, data: mujoco.MjData, on: bool) -> None:
         wing_state(model, data, name)[STATE_ON] = float(bool(on))
 
 
-def _chain(model: mujoco.MjModel, body: int) -> list[int]:
+def wing_dofs(model: mujoco.MjModel, body: int) -> list[int]:
+    """The dofs that move ``body``: its own and its ancestors' (the lag's chain).
+
+    The same chain as the C plugin's ``mjflap_dof_chain`` (register.c), in dof order.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model.
+    body : int
+        Body id (a wing body).
+
+    Returns
+    -------
+    list of int
+        Dof ids, ascending.
+    """
     def moves(d: int) -> bool:
         b = body
         while b > 0:
@@ -490,6 +507,24 @@ def _chain(model: mujoco.MjModel, body: int) -> list[int]:
         return False
 
     return [d for d in range(model.nv) if moves(d)]
+
+
+def start_lag(state: np.ndarray, qacc: np.ndarray, qvel: np.ndarray) -> None:
+    """Write a wing's lag state (layout :data:`STATE_QACC`): accelerations, start qvel, started.
+
+    Parameters
+    ----------
+    state : ndarray
+        The wing instance's ``plugin_state`` view (:func:`wing_state`), written.
+    qacc : ndarray, shape (nd,)
+        Lagged accelerations of the wing's dof chain [rad/s^2, m/s^2].
+    qvel : ndarray, shape (nd,)
+        The chain's qvel at the start of the step [rad/s, m/s].
+    """
+    nd = len(qacc)
+    state[STATE_QACC:STATE_QACC + nd] = qacc
+    state[STATE_QACC + nd:STATE_QACC + 2 * nd] = qvel
+    state[STATE_QACC + 2 * nd] = 1.0
 
 
 def prime_wings(model: mujoco.MjModel, data: mujoco.MjData,
@@ -514,12 +549,8 @@ def prime_wings(model: mujoco.MjModel, data: mujoco.MjData,
         raise InputError(f"prime_wings: qacc must have shape ({model.nv},), got {qa.shape}")
     for name, i in wing_instances(model).items():
         body = int(np.flatnonzero(model.body_plugin == i)[0])
-        chain = _chain(model, body)
-        nd = len(chain)
-        st = wing_state(model, data, name)
-        st[STATE_QACC:STATE_QACC + nd] = qa[chain]
-        st[STATE_QACC + nd:STATE_QACC + 2 * nd] = data.qvel[chain]
-        st[STATE_QACC + 2 * nd] = 1.0
+        chain = wing_dofs(model, body)
+        start_lag(wing_state(model, data, name), qa[chain], data.qvel[chain])
 
 
 def set_kinematics(model: mujoco.MjModel, data: mujoco.MjData | None, actuation) -> None:

@@ -233,7 +233,7 @@ class WingPlugins:
             if inst[i] not in sensors:
                 raise InputError(f"model: the mjflap.wing instance {inst[i]!r} has no plugin "
                                  "sensor (its 42 loads)")
-            dofs = [d for d in range(model.nv) if _moves(model, int(model.dof_bodyid[d]), b)]
+            dofs = plugin.wing_dofs(model, b)
             self.instances.append(i)
             self.state_adr.append(int(model.plugin_stateadr[i]))
             self.sensor_adr.append(sensors[inst[i]].start)
@@ -280,13 +280,9 @@ class WingPlugins:
         qacc : ndarray, shape (nv,)
             The previous step's joint accelerations [rad/s^2, m/s^2].
         """
-        q = plugin.STATE_QACC
         st = data.plugin_state
         for a, dofs in zip(self.state_adr, self.dofs, strict=True):
-            nd = len(dofs)
-            st[a + q:a + q + nd] = qacc[dofs]
-            st[a + q + nd:a + q + 2 * nd] = data.qvel[dofs]
-            st[a + q + 2 * nd] = 1.0
+            plugin.start_lag(st[a:], qacc[dofs], data.qvel[dofs])
 
     def lag(self, data: mujoco.MjData) -> np.ndarray:
         """The lagged joint accelerations the next step uses.
@@ -322,12 +318,3 @@ class WingPlugins:
         """
         a = self.state_adr[0] + plugin.STATE_WIND
         return data.plugin_state[a:a + 3].copy()
-
-
-def _moves(model: mujoco.MjModel, a: int, b: int) -> bool:
-    """Whether body ``a`` is ``b`` or one of its ancestors (its dofs move ``b``)."""
-    while b > 0:
-        if a == b:
-            return True
-        b = int(model.body_parentid[b])
-    return False
